@@ -1,0 +1,46 @@
+# Builds every component as an FMI 2.0 and an FMI 3.0 co-simulation binary from one source.
+# Normally driven by `stewartsim build` (python -m stewartsim.fmubuild), which first
+# generates each component's model_variables.h from its variables.toml into GEN_DIR and
+# afterwards packages the binaries into fmus/fmi2/<Name>.fmu and fmus/fmi3/<Name>.fmu.
+cmake_minimum_required(VERSION 3.16)
+project(stewartsim C)
+
+set(FMI_HEADERS "" CACHE PATH "Folder with fmi2Functions.h and fmi3Functions.h (fmpy's c-code)")
+set(GEN_DIR "${CMAKE_BINARY_DIR}/gen" CACHE PATH "Generated model_variables.h, one folder per component")
+set(COMPONENTS "" CACHE STRING "Components to build (folders of components/)")
+
+if(NOT EXISTS "${FMI_HEADERS}/fmi3Functions.h")
+    message(FATAL_ERROR "FMI_HEADERS=${FMI_HEADERS} does not hold fmi3Functions.h; "
+                        "pass -DFMI_HEADERS=<site-packages>/fmpy/c-code")
+endif()
+
+set(COMMON ${CMAKE_SOURCE_DIR}/components/common)
+
+foreach(name IN LISTS COMPONENTS)
+    foreach(version 2 3)
+        set(target ${name}_fmi${version})
+        add_library(${target} SHARED
+            ${CMAKE_SOURCE_DIR}/components/${name}/model.c
+            ${COMMON}/fmi_common.c
+            ${COMMON}/fmi${version}_api.c
+            ${COMMON}/platform.c)
+        target_include_directories(${target} PRIVATE ${GEN_DIR}/${name} ${COMMON} ${FMI_HEADERS})
+        target_compile_options(${target} PRIVATE -Wall -Wextra -Werror -O2)
+        target_link_libraries(${target} PRIVATE m)
+        set_target_properties(${target} PROPERTIES
+            PREFIX ""
+            OUTPUT_NAME ${name}
+            C_STANDARD 99
+            C_VISIBILITY_PRESET hidden
+            LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/fmi${version}/${name})
+    endforeach()
+endforeach()
+
+# Native benchmark harness for the kinematics (see benchmarks/README.md)
+if(EXISTS ${CMAKE_SOURCE_DIR}/benchmarks/kinematics_bench.c)
+    add_executable(kinematics_bench ${CMAKE_SOURCE_DIR}/benchmarks/kinematics_bench.c ${COMMON}/platform.c)
+    target_include_directories(kinematics_bench PRIVATE ${COMMON})
+    target_compile_options(kinematics_bench PRIVATE -Wall -Wextra -Werror -O2)
+    target_link_libraries(kinematics_bench PRIVATE m)
+    set_target_properties(kinematics_bench PROPERTIES C_STANDARD 99)
+endif()

@@ -1,0 +1,132 @@
+/* ForwardKinematics: the mechanism. Pose from the six actuator positions q_i.
+ *
+ * With the screw coupling of paper 000, leg i is as long as
+ *
+ *   l_i(pose) = l_i,home + q_i + hand * (psi_i(pose) - psi_i,home) / (2 pi) * Da
+ *
+ * so the pose solves r_i(pose) = |L_i(pose)| - c (psi_i(pose) - psi_i,home) - l_i,home - q_i = 0
+ * with c = hand Da / (2 pi). Newton-Raphson with the analytic Jacobian
+ * J = d|L|/dpose - c dpsi/dpose (common/platform.c), warm-started from the previous
+ * pose. Pose rates solve J dpose/dt = dq/dt.
+ */
+#include "fmi_common.h"
+#include "geometry.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#define TWO_PI 6.283185307179586
+
+static void read_pose(ModelInstance *comp, double pose[6]) {
+    pose[0] = M(pose_x); pose[1] = M(pose_y); pose[2] = M(pose_z);
+    pose[3] = M(pose_roll); pose[4] = M(pose_pitch); pose[5] = M(pose_yaw);
+}
+
+static void write_pose(ModelInstance *comp, const double pose[6], const double rate[6]) {
+    M(pose_x) = pose[0]; M(pose_y) = pose[1]; M(pose_z) = pose[2];
+    M(pose_roll) = pose[3]; M(pose_pitch) = pose[4]; M(pose_yaw) = pose[5];
+    M(rate_x) = rate[0]; M(rate_y) = rate[1]; M(rate_z) = rate[2];
+    M(rate_roll) = rate[3]; M(rate_pitch) = rate[4]; M(rate_yaw) = rate[5];
+}
+
+static Status solve(ModelInstance *comp) {
+    Platform p;
+    Status status = geometry_from_model(comp, &p);
+    check_nonnegative(comp, &status, "screw.lead", M(screw_lead));
+    check_positive(comp, &status, "solver.tolerance", M(tolerance));
+    if (M(screw_hand) != 1 && M(screw_hand) != -1)
+        status = log_status(comp, STATUS_ERROR, "parameter screw.hand = %d must be +1 or -1",
+                            M(screw_hand));
+    if (M(max_iterations) < 1)
+        status = log_status(comp, STATUS_ERROR, "parameter solver.max_iterations = %d must be >= 1",
+                            M(max_iterations));
+    if (status > STATUS_WARNING) return status;
+
+    const double c = M(screw_hand) * M(screw_lead) / TWO_PI;
+    const double neutral[6] = {0};
+    Leg home[N_LEGS], legs[N_LEGS];
+    platform_legs(&p, neutral, home);
+
+    double pose[6], start[6], r[N_LEGS], J[N_LEGS][6], dpsi[N_LEGS][6], dx[6];
+    read_pose(comp, pose);
+    memcpy(start, pose, sizeof(start));
+    int it = 0, bad = 0;
+    double worst_r = INFINITY;
+    for (;;) {
+        bad = platform_legs(&p, pose, legs);
+        if (bad) break;
+        worst_r = 0;
+        for (int i = 0; i < N_LEGS; i++) {
+            r[i] = legs[i].length - c * (legs[i].psi - home[i].psi) - home[i].length -
+                   M(actuator_position[i]);
+            worst_r = fmax(worst_r, fabs(r[i]));
+        }
+        if (worst_r < M(tolerance) || it >= M(max_iterations)) break;
+        platform_jacobian(&p, pose, legs, J, dpsi);
+        for (int i = 0; i < N_LEGS; i++) {
+            for (int k = 0; k < 6; k++) J[i][k] -= c * dpsi[i][k];
+            r[i] = -r[i];
+        }
+        it++;
+        if (!solve6(J, r, dx)) {
+            bad = -1;
+            break;
+        }
+        /* keep a step inside the region where the linearisation means something */
+        double scale = 1;
+        for (int k = 0; k < 6; k++) scale = fmax(scale, fabs(dx[k]) / 0.5);
+        for (int k = 0; k < 6; k++) pose[k] += dx[k] / scale;
+    }
+    M(iterations) = it;
+    if (bad || !(worst_r < M(tolerance))) {
+        M(converged) = false;
+        char detail[512];
+        int n = 0;
+        if (bad > 0) {
+            n = snprintf(detail, sizeof(detail), "leg %d degenerate", bad);
+        } else if (bad < 0) {
+            n = snprintf(detail, sizeof(detail), "singular Jacobian");
+        } else {
+            n = snprintf(detail, sizeof(detail), "residuals");
+            for (int i = 0; i < N_LEGS && n < (int)sizeof(detail) - 40; i++)
+                if (fabs(r[i]) >= M(tolerance))
+                    n += snprintf(detail + n, sizeof(detail) - n, " leg %d: %.3g m", i + 1, r[i]);
+        }
+        (void)n;
+        /* keep the last good pose in the outputs */
+        double rate0[6] = {M(rate_x), M(rate_y), M(rate_z), M(rate_roll), M(rate_pitch), M(rate_yaw)};
+        write_pose(comp, start, rate0);
+        return log_status(comp, STATUS_DISCARD,
+                          "t = %g s: forward kinematics did not converge after %d iterations "
+                          "(%s) for actuator positions [%g %g %g %g %g %g] m", comp->time, it,
+                          detail, M(actuator_position[0]), M(actuator_position[1]),
+                          M(actuator_position[2]), M(actuator_position[3]),
+                          M(actuator_position[4]), M(actuator_position[5]));
+    }
+    /* pose rates: J dpose/dt = dq/dt */
+    platform_jacobian(&p, pose, legs, J, dpsi);
+    double qdot[N_LEGS], rate[6];
+    for (int i = 0; i < N_LEGS; i++) {
+        for (int k = 0; k < 6; k++) J[i][k] -= c * dpsi[i][k];
+        qdot[i] = M(actuator_velocity[i]);
+    }
+    if (!solve6(J, qdot, rate))
+        return log_status(comp, STATUS_DISCARD, "t = %g s: the platform is at a singular pose",
+                          comp->time);
+    write_pose(comp, pose, rate);
+    for (int i = 0; i < N_LEGS; i++) {
+        M(leg_twist[i]) = legs[i].psi;
+        M(leg_length[i]) = legs[i].length;
+    }
+    M(converged) = true;
+    return STATUS_OK;
+}
+
+Status model_initialize(ModelInstance *comp) { return solve(comp); }
+
+Status model_do_step(ModelInstance *comp, double t, double h) {
+    (void)t;
+    (void)h;
+    return solve(comp);
+}

@@ -1,0 +1,386 @@
+/* The shared FMI layer: lifecycle, call-sequence checks, value-reference dispatch,
+ * logging and status, independent of the FMI version. */
+#define FMI_COMMON_TABLES
+#include "fmi_common.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define MESSAGE_SIZE 2048
+
+static const char *state_name(ModelState s) {
+    switch (s) {
+    case STATE_INSTANTIATED: return "Instantiated";
+    case STATE_INITIALIZATION: return "InitializationMode";
+    case STATE_STEP: return "StepMode";
+    case STATE_TERMINATED: return "Terminated";
+    case STATE_ERROR: return "Error";
+    case STATE_FATAL: return "Fatal";
+    }
+    return "?";
+}
+
+static const char *category_of(Status status) {
+    switch (status) {
+    case STATUS_OK: return "logEvents";
+    case STATUS_WARNING: return "logStatusWarning";
+    case STATUS_DISCARD: return "logStatusDiscard";
+    default: return "logStatusError";
+    }
+}
+
+static void vlog(const ModelInstance *comp, Status status, const char *format, va_list args) {
+    if (!comp || !comp->logMessage) return;
+    if (status == STATUS_OK && !comp->loggingOn) return;
+    char message[MESSAGE_SIZE];
+    vsnprintf(message, sizeof(message), format, args);
+    comp->logMessage(comp, status, category_of(status), message);
+}
+
+void log_event(const ModelInstance *comp, const char *format, ...) {
+    va_list args;
+    va_start(args, format);
+    vlog(comp, STATUS_OK, format, args);
+    va_end(args);
+}
+
+void log_warning(const ModelInstance *comp, const char *format, ...) {
+    va_list args;
+    va_start(args, format);
+    vlog(comp, STATUS_WARNING, format, args);
+    va_end(args);
+}
+
+Status log_status(const ModelInstance *comp, Status status, const char *format, ...) {
+    va_list args;
+    va_start(args, format);
+    vlog(comp, status, format, args);
+    va_end(args);
+    return status;
+}
+
+void check_finite(const ModelInstance *comp, Status *status, const char *name, double value) {
+    if (!isfinite(value))
+        *status = worst(*status, log_status(comp, STATUS_ERROR,
+                                            "parameter %s = %g must be finite", name, value));
+}
+
+void check_positive(const ModelInstance *comp, Status *status, const char *name, double value) {
+    if (!(value > 0) || !isfinite(value))
+        *status = worst(*status, log_status(comp, STATUS_ERROR,
+                                            "parameter %s = %g must be positive and finite",
+                                            name, value));
+}
+
+void check_nonnegative(const ModelInstance *comp, Status *status, const char *name, double value) {
+    if (!(value >= 0) || !isfinite(value))
+        *status = worst(*status, log_status(comp, STATUS_ERROR,
+                                            "parameter %s = %g must be >= 0 and finite",
+                                            name, value));
+}
+
+void check_range(const ModelInstance *comp, Status *status, const char *name, double value,
+                 double lo, double hi) {
+    if (!(value >= lo && value <= hi))
+        *status = worst(*status, log_status(comp, STATUS_ERROR,
+                                            "parameter %s = %g must be in [%g, %g]",
+                                            name, value, lo, hi));
+}
+
+/* ---- lifecycle ----------------------------------------------------------------------- */
+
+ModelInstance *common_instantiate(const char *instanceName, int fmiVersion, const char *token,
+                                  void *environment, void *logger, LogMessageFn logMessage,
+                                  bool loggingOn) {
+    ModelInstance probe = {0};
+    probe.instanceName = (char *)(instanceName ? instanceName : "?");
+    probe.environment = environment;
+    probe.logger = logger;
+    probe.logMessage = logger ? logMessage : NULL;
+    probe.fmiVersion = fmiVersion;
+    if (!instanceName || !*instanceName) {
+        log_status(&probe, STATUS_ERROR, "Missing instance name.");
+        return NULL;
+    }
+    if (!token || strcmp(token, INSTANTIATION_TOKEN) != 0) {
+        log_status(&probe, STATUS_ERROR, "Wrong instantiation token: expected %s but was %s",
+                   INSTANTIATION_TOKEN, token ? token : "NULL");
+        return NULL;
+    }
+    ModelInstance *comp = calloc(1, sizeof(ModelInstance));
+    if (!comp) return NULL;
+    *comp = probe;
+    size_t n = strlen(instanceName) + 1;
+    comp->instanceName = malloc(n);
+    if (!comp->instanceName) {
+        free(comp);
+        return NULL;
+    }
+    memcpy(comp->instanceName, instanceName, n);
+    comp->loggingOn = loggingOn;
+    comp->state = STATE_INSTANTIATED;
+    set_start_values(&comp->data);
+    comp->dirty = true;
+    log_event(comp, "Instantiated %s (FMI %d)", MODEL_IDENTIFIER, fmiVersion);
+    return comp;
+}
+
+void common_free(ModelInstance *comp) {
+    if (!comp) return;
+    free(comp->instanceName);
+    free(comp);
+}
+
+bool common_allowed(ModelInstance *comp, const char *function, int states) {
+    if (!comp) return false;
+    if (comp->state & states) return true;
+    log_status(comp, STATUS_ERROR, "%s is not allowed in state %s.", function,
+               state_name(comp->state));
+    if (comp->state != STATE_FATAL) comp->state = STATE_ERROR;
+    return false;
+}
+
+/* Every FMI entry point returns through here: an error moves the instance to the error
+ * state, a fatal to the fatal state. */
+Status common_finish(ModelInstance *comp, Status status) {
+    if (comp) {
+        if (status == STATUS_ERROR && comp->state != STATE_FATAL) comp->state = STATE_ERROR;
+        if (status == STATUS_FATAL) comp->state = STATE_FATAL;
+    }
+    return status;
+}
+
+Status common_setup_experiment(ModelInstance *comp, double startTime, bool stopTimeDefined,
+                               double stopTime) {
+    if (!isfinite(startTime))
+        return log_status(comp, STATUS_ERROR, "startTime = %g must be finite", startTime);
+    if (stopTimeDefined && !(stopTime >= startTime))
+        return log_status(comp, STATUS_ERROR, "stopTime = %g must be >= startTime = %g",
+                          stopTime, startTime);
+    comp->startTime = startTime;
+    comp->time = startTime;
+    comp->stopTimeDefined = stopTimeDefined;
+    comp->stopTime = stopTime;
+    return STATUS_OK;
+}
+
+static Status check_outputs_finite(ModelInstance *comp, const char *when) {
+    for (size_t k = 0; k < N_VARIABLES; k++) {
+        const VariableInfo *v = &VARIABLES[k];
+        if (v->type != TYPE_FLOAT64 || v->causality != CAUSALITY_OUTPUT) continue;
+        double value = *(const double *)((const char *)&comp->data + v->offset);
+        if (!isfinite(value))
+            return log_status(comp, STATUS_ERROR, "%s: output %s = %g is not finite at t = %.17g",
+                              when, v->name, value, comp->time);
+    }
+    return STATUS_OK;
+}
+
+static Status calculate(ModelInstance *comp, const char *when) {
+    Status status = model_initialize(comp);
+    if (status <= STATUS_WARNING) status = worst(status, check_outputs_finite(comp, when));
+    if (status <= STATUS_WARNING) comp->dirty = false;
+    return status;
+}
+
+Status common_enter_initialization(ModelInstance *comp) {
+    comp->state = STATE_INITIALIZATION;
+    comp->dirty = true;
+    return STATUS_OK;
+}
+
+Status common_exit_initialization(ModelInstance *comp) {
+    Status status = calculate(comp, "ExitInitializationMode");
+    if (status <= STATUS_WARNING) {
+        comp->state = STATE_STEP;
+        comp->nSteps = 0;
+        comp->time = comp->startTime;
+    }
+    return status;
+}
+
+Status common_do_step(ModelInstance *comp, double t, double h) {
+    double tolerance = 1e-9 * fmax(1.0, fabs(comp->time));
+    if (!isfinite(t) || fabs(t - comp->time) > tolerance)
+        return log_status(comp, STATUS_ERROR,
+                          "Expected currentCommunicationPoint = %.17g but was %.17g",
+                          comp->time, t);
+    if (!(h > 0) || !isfinite(h))
+        return log_status(comp, STATUS_ERROR,
+                          "Expected communicationStepSize > 0 but was %.17g", h);
+    if (comp->stopTimeDefined && t + h > comp->stopTime + tolerance)
+        return log_status(comp, STATUS_ERROR,
+                          "Step to %.17g passes stopTime = %.17g", t + h, comp->stopTime);
+    Status status = STATUS_OK;
+    if (comp->parametersChanged) {
+        status = model_initialize(comp);
+        comp->parametersChanged = false;
+        if (status > STATUS_WARNING) return status;
+    }
+    status = worst(status, model_do_step(comp, comp->time, h));
+    if (status > STATUS_DISCARD) return status;
+    Status finite = check_outputs_finite(comp, "DoStep");
+    if (finite != STATUS_OK) return finite;
+    if (status != STATUS_DISCARD) {
+        comp->nSteps++;
+        comp->time = t + h;
+    }
+    comp->dirty = false;
+    return status;
+}
+
+Status common_terminate(ModelInstance *comp) {
+    comp->state = STATE_TERMINATED;
+    return STATUS_OK;
+}
+
+Status common_reset(ModelInstance *comp) {
+    comp->state = STATE_INSTANTIATED;
+    comp->startTime = comp->time = 0;
+    comp->stopTimeDefined = false;
+    comp->nSteps = 0;
+    comp->terminateRequested = false;
+    comp->parametersChanged = false;
+    comp->dirty = true;
+    set_start_values(&comp->data);
+    return STATUS_OK;
+}
+
+Status common_not_supported(ModelInstance *comp, const char *function) {
+    return log_status(comp, STATUS_ERROR, "%s is not supported by %s.", function,
+                      MODEL_IDENTIFIER);
+}
+
+/* ---- value references ----------------------------------------------------------------- */
+
+static const VariableInfo *find_variable(unsigned int vr) {
+    size_t lo = 0, hi = N_VARIABLES;  /* VARIABLES is sorted by vr */
+    while (lo < hi) {
+        size_t mid = (lo + hi) / 2;
+        if (VARIABLES[mid].vr == vr) return &VARIABLES[mid];
+        if (VARIABLES[mid].vr < vr) lo = mid + 1; else hi = mid;
+    }
+    return NULL;
+}
+
+static const char *type_name(VarType t) {
+    return t == TYPE_FLOAT64 ? "Float64" : t == TYPE_INT32 ? "Int32" : "Boolean";
+}
+
+static const char *causality_name(Causality c) {
+    switch (c) {
+    case CAUSALITY_PARAMETER: return "a parameter";
+    case CAUSALITY_INPUT: return "an input";
+    case CAUSALITY_OUTPUT: return "an output";
+    default: return "a local";
+    }
+}
+
+Status common_begin_get(ModelInstance *comp, const char *f, size_t nvr, size_t nValues) {
+    if (nvr != nValues)
+        return log_status(comp, STATUS_ERROR, "%s: expected nValues = %zu but was %zu", f, nvr,
+                          nValues);
+    if (comp->state == STATE_INITIALIZATION && comp->dirty)
+        return calculate(comp, f);
+    return STATUS_OK;
+}
+
+Status common_begin_set(ModelInstance *comp, const char *f, size_t nvr, size_t nValues) {
+    if (nvr != nValues)
+        return log_status(comp, STATUS_ERROR, "%s: expected nValues = %zu but was %zu", f, nvr,
+                          nValues);
+    return STATUS_OK;
+}
+
+static void *address(ModelInstance *comp, const VariableInfo *v) {
+    return (char *)&comp->data + v->offset;
+}
+
+static Status lookup(ModelInstance *comp, const char *f, unsigned int vr, VarType type,
+                     bool forSet, const VariableInfo **out) {
+    const VariableInfo *v = find_variable(vr);
+    if (vr == 0 && type == TYPE_FLOAT64 && !forSet) {
+        *out = NULL;  /* time */
+        return STATUS_OK;
+    }
+    if (!v)
+        return log_status(comp, STATUS_ERROR, "%s: unknown value reference %u", f, vr);
+    if (v->type != type)
+        return log_status(comp, STATUS_ERROR,
+                          "%s is not allowed for value reference %u (%s is of type %s)", f, vr,
+                          v->name, type_name(v->type));
+    if (forSet) {
+        bool ok;
+        switch (v->causality) {
+        case CAUSALITY_INPUT:
+            ok = true;
+            break;
+        case CAUSALITY_PARAMETER:
+            ok = comp->state & (STATE_INSTANTIATED | STATE_INITIALIZATION) ||
+                 (v->tunable && comp->state == STATE_STEP);
+            break;
+        default:
+            ok = false;
+        }
+        if (!ok)
+            return log_status(comp, STATUS_ERROR,
+                              "%s is not allowed for value reference %u (%s is %s%s) in state %s",
+                              f, vr, v->name, causality_name(v->causality),
+                              v->causality == CAUSALITY_PARAMETER ? " that is not tunable" : "",
+                              state_name(comp->state));
+        if (v->causality == CAUSALITY_PARAMETER && comp->state == STATE_STEP)
+            comp->parametersChanged = true;
+        comp->dirty = true;
+    }
+    *out = v;
+    return STATUS_OK;
+}
+
+Status common_get_float64(ModelInstance *comp, const char *f, unsigned int vr, double *value) {
+    const VariableInfo *v;
+    Status s = lookup(comp, f, vr, TYPE_FLOAT64, false, &v);
+    if (s == STATUS_OK) *value = v ? *(double *)address(comp, v) : comp->time;
+    return s;
+}
+
+Status common_get_int32(ModelInstance *comp, const char *f, unsigned int vr, int32_t *value) {
+    const VariableInfo *v;
+    Status s = lookup(comp, f, vr, TYPE_INT32, false, &v);
+    if (s == STATUS_OK) *value = *(int *)address(comp, v);
+    return s;
+}
+
+Status common_get_boolean(ModelInstance *comp, const char *f, unsigned int vr, bool *value) {
+    const VariableInfo *v;
+    Status s = lookup(comp, f, vr, TYPE_BOOLEAN, false, &v);
+    if (s == STATUS_OK) *value = *(bool *)address(comp, v);
+    return s;
+}
+
+Status common_set_float64(ModelInstance *comp, const char *f, unsigned int vr, double value) {
+    const VariableInfo *v;
+    Status s = lookup(comp, f, vr, TYPE_FLOAT64, true, &v);
+    if (s != STATUS_OK) return s;
+    if (!isfinite(value))
+        return log_status(comp, STATUS_ERROR, "%s: value %g for %s (value reference %u) is not finite",
+                          f, value, v->name, vr);
+    *(double *)address(comp, v) = value;
+    return STATUS_OK;
+}
+
+Status common_set_int32(ModelInstance *comp, const char *f, unsigned int vr, int32_t value) {
+    const VariableInfo *v;
+    Status s = lookup(comp, f, vr, TYPE_INT32, true, &v);
+    if (s == STATUS_OK) *(int *)address(comp, v) = value;
+    return s;
+}
+
+Status common_set_boolean(ModelInstance *comp, const char *f, unsigned int vr, bool value) {
+    const VariableInfo *v;
+    Status s = lookup(comp, f, vr, TYPE_BOOLEAN, true, &v);
+    if (s == STATUS_OK) *(bool *)address(comp, v) = value;
+    return s;
+}

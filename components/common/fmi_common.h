@@ -1,0 +1,132 @@
+/* The shared FMI layer: what every component's model code sees.
+ *
+ * A component implements three functions (below) and reads and writes its variables
+ * through M(field), a field of the ModelData struct generated from its
+ * variables.toml. Everything the FMI standard demands (instance lifecycle,
+ * call-sequence checks, value-reference dispatch, logging, status) lives here and in
+ * fmi_common.c, fmi2_api.c and fmi3_api.c, once for every component.
+ */
+#ifndef FMI_COMMON_H
+#define FMI_COMMON_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+typedef enum { STATUS_OK, STATUS_WARNING, STATUS_DISCARD, STATUS_ERROR, STATUS_FATAL } Status;
+typedef enum { TYPE_FLOAT64, TYPE_INT32, TYPE_BOOLEAN } VarType;
+typedef enum { CAUSALITY_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT, CAUSALITY_LOCAL } Causality;
+
+typedef struct {
+    unsigned int vr;
+    VarType type;
+    Causality causality;
+    bool tunable;
+    size_t offset;      /* offsetof(ModelData, field) */
+    const char *name;
+} VariableInfo;
+
+typedef enum {
+    STATE_INSTANTIATED   = 1 << 0,
+    STATE_INITIALIZATION = 1 << 1,
+    STATE_STEP           = 1 << 2,
+    STATE_TERMINATED     = 1 << 3,
+    STATE_ERROR          = 1 << 4,
+    STATE_FATAL          = 1 << 5,
+} ModelState;
+
+#include "model_variables.h"
+
+typedef struct ModelInstance ModelInstance;
+
+/* Set by the FMI 2 / FMI 3 layer: forwards one formatted message to the importer's logger. */
+typedef void (*LogMessageFn)(const ModelInstance *comp, Status status, const char *category,
+                             const char *message);
+
+struct ModelInstance {
+    char *instanceName;
+    int fmiVersion;
+    void *environment;
+    void *logger;             /* the importer's callback, typed by the version layer */
+    LogMessageFn logMessage;
+    bool loggingOn;
+    ModelState state;
+    double startTime;
+    double time;              /* communication point reached by the last DoStep */
+    bool stopTimeDefined;
+    double stopTime;
+    uint64_t nSteps;          /* DoStep calls since initialisation */
+    bool dirty;               /* inputs or parameters set since outputs were calculated */
+    bool parametersChanged;   /* a tunable parameter was set in step mode */
+    bool terminateRequested;  /* the model asks the importer to stop */
+    ModelData data;
+};
+
+/* The model's data: M(leg_length[i]) reads like the paper. */
+#define M(v) (comp->data.v)
+
+/* ---- implemented by each component ------------------------------------------------ */
+
+/* Check parameters and inputs; compute derived data and the outputs from the current
+ * inputs without advancing any state. Called at ExitInitializationMode, when outputs
+ * are read during initialisation after a set, and after a tunable parameter changed. */
+Status model_initialize(ModelInstance *comp);
+
+/* Advance from t to t + h with the inputs as set before the call; afterwards the
+ * outputs hold their values at t + h. */
+Status model_do_step(ModelInstance *comp, double t, double h);
+
+/* ---- services of the shared layer -------------------------------------------------- */
+
+/* A message under logEvents, sent only while debug logging is on. */
+void log_event(const ModelInstance *comp, const char *format, ...)
+    __attribute__((format(printf, 2, 3)));
+
+/* A warning, always sent to the importer. */
+void log_warning(const ModelInstance *comp, const char *format, ...)
+    __attribute__((format(printf, 2, 3)));
+
+/* Log at `status` (discard, error, fatal) and return it: `return log_status(comp, ...)`. */
+Status log_status(const ModelInstance *comp, Status status, const char *format, ...)
+    __attribute__((format(printf, 3, 4)));
+
+/* Parameter checks that log "parameter NAME = VALUE must be ..." and return an error.
+ * They keep the worst status in *status so a model can check all and report all. */
+void check_positive(const ModelInstance *comp, Status *status, const char *name, double value);
+void check_nonnegative(const ModelInstance *comp, Status *status, const char *name, double value);
+void check_finite(const ModelInstance *comp, Status *status, const char *name, double value);
+void check_range(const ModelInstance *comp, Status *status, const char *name, double value,
+                 double lo, double hi);
+
+/* The worse of two statuses. */
+static inline Status worst(Status a, Status b) { return a > b ? a : b; }
+
+/* ---- used by the FMI 2 / FMI 3 layers only ------------------------------------------ */
+
+ModelInstance *common_instantiate(const char *instanceName, int fmiVersion,
+                                  const char *token, void *environment, void *logger,
+                                  LogMessageFn logMessage, bool loggingOn);
+void common_free(ModelInstance *comp);
+bool common_allowed(ModelInstance *comp, const char *function, int states);
+Status common_setup_experiment(ModelInstance *comp, double startTime, bool stopTimeDefined,
+                               double stopTime);
+Status common_enter_initialization(ModelInstance *comp);
+Status common_exit_initialization(ModelInstance *comp);
+Status common_do_step(ModelInstance *comp, double t, double h);
+Status common_terminate(ModelInstance *comp);
+Status common_reset(ModelInstance *comp);
+Status common_not_supported(ModelInstance *comp, const char *function);
+Status common_finish(ModelInstance *comp, Status status);
+
+/* Value-reference dispatch: one scalar per call; they log and return an error for an
+ * unknown reference, a wrong type, a variable that cannot be set now, a non-finite value. */
+Status common_get_float64(ModelInstance *comp, const char *f, unsigned int vr, double *value);
+Status common_get_int32(ModelInstance *comp, const char *f, unsigned int vr, int32_t *value);
+Status common_get_boolean(ModelInstance *comp, const char *f, unsigned int vr, bool *value);
+Status common_set_float64(ModelInstance *comp, const char *f, unsigned int vr, double value);
+Status common_set_int32(ModelInstance *comp, const char *f, unsigned int vr, int32_t value);
+Status common_set_boolean(ModelInstance *comp, const char *f, unsigned int vr, bool value);
+Status common_begin_get(ModelInstance *comp, const char *f, size_t nvr, size_t nValues);
+Status common_begin_set(ModelInstance *comp, const char *f, size_t nvr, size_t nValues);
+
+#endif /* FMI_COMMON_H */

@@ -1,0 +1,192 @@
+/* Geometry and kinematics of the gimballed Stewart platform (see platform.h). */
+#include "platform.h"
+
+#include <math.h>
+#include <string.h>
+
+static void cross(const double a[3], const double b[3], double c[3]) {
+    c[0] = a[1] * b[2] - a[2] * b[1];
+    c[1] = a[2] * b[0] - a[0] * b[2];
+    c[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+static double dot(const double a[3], const double b[3]) {
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+static double norm(const double a[3]) { return sqrt(dot(a, a)); }
+
+static void mat_vec(const double A[3][3], const double x[3], double y[3]) {
+    for (int r = 0; r < 3; r++) y[r] = A[r][0] * x[0] + A[r][1] * x[1] + A[r][2] * x[2];
+}
+
+void platform_setup(Platform *p, double base_radius, double platform_radius,
+                    const double base_angle[N_LEGS], const double platform_angle[N_LEGS],
+                    double height, const double gimbal_base[N_LEGS][3],
+                    const double gimbal_platform[N_LEGS][3]) {
+    p->height = height;
+    for (int i = 0; i < N_LEGS; i++) {
+        double a = base_angle[i], b = platform_angle[i];
+        p->base[i][0] = base_radius * cos(a);
+        p->base[i][1] = base_radius * sin(a);
+        p->base[i][2] = 0;
+        p->platform[i][0] = platform_radius * cos(b);
+        p->platform[i][1] = platform_radius * sin(b);
+        p->platform[i][2] = 0;
+        const double tangent_base[3] = {-sin(a), cos(a), 0};
+        const double tangent_platform[3] = {-sin(b), cos(b), 0};
+        const double *gb = norm(gimbal_base[i]) > 0 ? gimbal_base[i] : tangent_base;
+        const double *gp = norm(gimbal_platform[i]) > 0 ? gimbal_platform[i] : tangent_platform;
+        double nb = norm(gb), np = norm(gp);
+        for (int k = 0; k < 3; k++) {
+            p->gimbal_base[i][k] = gb[k] / nb;
+            p->gimbal_platform[i][k] = gp[k] / np;
+        }
+    }
+}
+
+void rotation_matrix(const double angles[3], double R[3][3]) {
+    double cr = cos(angles[0]), sr = sin(angles[0]);
+    double cp = cos(angles[1]), sp = sin(angles[1]);
+    double cy = cos(angles[2]), sy = sin(angles[2]);
+    R[0][0] = cy * cp; R[0][1] = cy * sp * sr - sy * cr; R[0][2] = cy * sp * cr + sy * sr;
+    R[1][0] = sy * cp; R[1][1] = sy * sp * sr + cy * cr; R[1][2] = sy * sp * cr - cy * sr;
+    R[2][0] = -sp;     R[2][1] = cp * sr;                R[2][2] = cp * cr;
+}
+
+void rotation_derivative(const double angles[3], int k, double dR[3][3]) {
+    double cr = cos(angles[0]), sr = sin(angles[0]);
+    double cp = cos(angles[1]), sp = sin(angles[1]);
+    double cy = cos(angles[2]), sy = sin(angles[2]);
+    if (k == 0) {  /* d/d roll */
+        dR[0][0] = 0; dR[0][1] = cy * sp * cr + sy * sr;  dR[0][2] = -cy * sp * sr + sy * cr;
+        dR[1][0] = 0; dR[1][1] = sy * sp * cr - cy * sr;  dR[1][2] = -sy * sp * sr - cy * cr;
+        dR[2][0] = 0; dR[2][1] = cp * cr;                 dR[2][2] = -cp * sr;
+    } else if (k == 1) {  /* d/d pitch */
+        dR[0][0] = -cy * sp; dR[0][1] = cy * cp * sr; dR[0][2] = cy * cp * cr;
+        dR[1][0] = -sy * sp; dR[1][1] = sy * cp * sr; dR[1][2] = sy * cp * cr;
+        dR[2][0] = -cp;      dR[2][1] = -sp * sr;     dR[2][2] = -sp * cr;
+    } else {  /* d/d yaw */
+        dR[0][0] = -sy * cp; dR[0][1] = -sy * sp * sr - cy * cr; dR[0][2] = -sy * sp * cr + cy * sr;
+        dR[1][0] = cy * cp;  dR[1][1] = cy * sp * sr - sy * cr;  dR[1][2] = cy * sp * cr + sy * sr;
+        dR[2][0] = 0;        dR[2][1] = 0;                       dR[2][2] = 0;
+    }
+}
+
+int platform_legs(const Platform *p, const double pose[6], Leg legs[N_LEGS]) {
+    double R[3][3];
+    rotation_matrix(&pose[3], R);
+    const double origin[3] = {pose[0], pose[1], p->height + pose[2]};
+    for (int i = 0; i < N_LEGS; i++) {
+        Leg *g = &legs[i];
+        double Rb[3], am[3], an[3], c[3];
+        mat_vec(R, p->platform[i], Rb);
+        for (int k = 0; k < 3; k++) g->L[k] = origin[k] + Rb[k] - p->base[i][k];
+        g->length = norm(g->L);
+        if (!(g->length > 1e-12)) return 1 + i;
+        for (int k = 0; k < 3; k++) g->Z[k] = g->L[k] / g->length;
+        mat_vec(R, p->gimbal_platform[i], g->Gm);
+        cross(g->Z, g->Gm, am);
+        cross(g->Z, p->gimbal_base[i], an);
+        g->am = norm(am);
+        g->an = norm(an);
+        if (!(g->am > 1e-9) || !(g->an > 1e-9)) return 1 + i;
+        for (int k = 0; k < 3; k++) {
+            g->Xm[k] = am[k] / g->am;
+            g->Xn[k] = an[k] / g->an;
+        }
+        cross(g->Xm, g->Xn, c);
+        g->psi = atan2(dot(c, g->Z), dot(g->Xm, g->Xn));
+    }
+    return 0;
+}
+
+/* d(unit(a)) for a = |a| u: (da - u (u . da)) / |a| */
+static void unit_derivative(const double u[3], double a_norm, const double da[3], double du[3]) {
+    double ud = dot(u, da);
+    for (int k = 0; k < 3; k++) du[k] = (da[k] - u[k] * ud) / a_norm;
+}
+
+void platform_leg_rates(const Platform *p, const double pose[6], const Leg legs[N_LEGS],
+                        const double dpose[6], double dlength[N_LEGS], double dpsi[N_LEGS]) {
+    double dR[3][3] = {{0}};
+    for (int k = 0; k < 3; k++) {
+        if (dpose[3 + k] == 0) continue;
+        double Dk[3][3];
+        rotation_derivative(&pose[3], k, Dk);
+        for (int r = 0; r < 3; r++)
+            for (int c = 0; c < 3; c++) dR[r][c] += Dk[r][c] * dpose[3 + k];
+    }
+    for (int i = 0; i < N_LEGS; i++) {
+        const Leg *g = &legs[i];
+        double dRb[3], dL[3], dZ[3], dGm[3], t1[3], t2[3], dam[3], dan[3], dXm[3], dXn[3];
+        mat_vec(dR, p->platform[i], dRb);
+        for (int k = 0; k < 3; k++) dL[k] = dpose[k] + dRb[k];
+        dlength[i] = dot(g->Z, dL);
+        unit_derivative(g->Z, g->length, dL, dZ);
+        /* upper gimbal: a_m = Z x G_m with G_m = R G_m^B */
+        mat_vec(dR, p->gimbal_platform[i], dGm);
+        cross(dZ, g->Gm, t1);
+        cross(g->Z, dGm, t2);
+        for (int k = 0; k < 3; k++) dam[k] = t1[k] + t2[k];
+        unit_derivative(g->Xm, g->am, dam, dXm);
+        /* lower gimbal: a_n = Z x G_n with G_n fixed */
+        cross(dZ, p->gimbal_base[i], dan);
+        unit_derivative(g->Xn, g->an, dan, dXn);
+        /* psi = atan2(s, c), s = (Xm x Xn) . Z, c = Xm . Xn */
+        double XmXn[3], a[3], b[3];
+        cross(g->Xm, g->Xn, XmXn);
+        cross(dXm, g->Xn, a);
+        cross(g->Xm, dXn, b);
+        double s = dot(XmXn, g->Z), c = dot(g->Xm, g->Xn);
+        double ds = dot(a, g->Z) + dot(b, g->Z) + dot(XmXn, dZ);
+        double dc = dot(dXm, g->Xn) + dot(g->Xm, dXn);
+        dpsi[i] = (c * ds - s * dc) / (s * s + c * c);
+    }
+}
+
+void platform_jacobian(const Platform *p, const double pose[6], const Leg legs[N_LEGS],
+                       double dlength[N_LEGS][6], double dpsi[N_LEGS][6]) {
+    for (int k = 0; k < 6; k++) {
+        double e[6] = {0}, dl[N_LEGS], dp[N_LEGS];
+        e[k] = 1;
+        platform_leg_rates(p, pose, legs, e, dl, dp);
+        for (int i = 0; i < N_LEGS; i++) {
+            dlength[i][k] = dl[i];
+            dpsi[i][k] = dp[i];
+        }
+    }
+}
+
+bool solve6(double A[6][6], double b[6], double x[6]) {
+    double scale = 0;
+    for (int r = 0; r < 6; r++)
+        for (int c = 0; c < 6; c++) scale = fmax(scale, fabs(A[r][c]));
+    if (!(scale > 0)) return false;
+    for (int col = 0; col < 6; col++) {
+        int piv = col;
+        for (int r = col + 1; r < 6; r++)
+            if (fabs(A[r][col]) > fabs(A[piv][col])) piv = r;
+        if (!(fabs(A[piv][col]) > 1e-12 * scale)) return false;
+        if (piv != col) {
+            double tmp[6];
+            memcpy(tmp, A[col], sizeof(tmp));
+            memcpy(A[col], A[piv], sizeof(tmp));
+            memcpy(A[piv], tmp, sizeof(tmp));
+            double tb = b[col];
+            b[col] = b[piv];
+            b[piv] = tb;
+        }
+        for (int r = col + 1; r < 6; r++) {
+            double f = A[r][col] / A[col][col];
+            for (int c = col; c < 6; c++) A[r][c] -= f * A[col][c];
+            b[r] -= f * b[col];
+        }
+    }
+    for (int r = 5; r >= 0; r--) {
+        double s = b[r];
+        for (int c = r + 1; c < 6; c++) s -= A[r][c] * x[c];
+        x[r] = s / A[r][r];
+    }
+    return true;
+}

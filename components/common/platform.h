@@ -1,0 +1,74 @@
+/* Geometry and kinematics of a 6-DOF Stewart/Gough platform with gimballed legs, shared
+ * by the InverseKinematics, ForwardKinematics and CouplingCompensator models.
+ *
+ * Frames: the base frame has its origin at the centre of the base joint circle, z up.
+ * The platform frame has its origin at the centre of the platform joint circle; at the
+ * neutral pose it sits `height` above the base frame. A pose is
+ * (x, y, z, roll, pitch, yaw) of the platform frame relative to its neutral position,
+ * in m and rad, with R = Rz(yaw) Ry(pitch) Rx(roll) (rotation about the fixed X, then
+ * fixed Y, then fixed Z axes). Leg i joins base joint A_i to platform joint B_i.
+ *
+ * Twist (paper 000, eq. 14-18): the leg axis is Z_i = L_i / |L_i|. The cross axis of
+ * the upper gimbal is X_mi = Z_i x G_mi / |Z_i x G_mi| with G_mi = R G_mi^B, that of
+ * the lower gimbal X_ni = Z_i x G_ni / |Z_i x G_ni|. The twist psi_i is the signed
+ * angle between them, positive when X_mi x X_ni points along L_i:
+ * psi_i = atan2((X_mi x X_ni) . Z_i, X_mi . X_ni).
+ */
+#ifndef PLATFORM_H
+#define PLATFORM_H
+
+#include <stdbool.h>
+
+#define N_LEGS 6
+
+typedef struct {
+    double base[N_LEGS][3];        /* A_i in the base frame, m */
+    double platform[N_LEGS][3];    /* B_i in the platform frame, m */
+    double gimbal_base[N_LEGS][3]; /* G_ni: fixed axis of the lower gimbal, base frame */
+    double gimbal_platform[N_LEGS][3]; /* G_mi^B: fixed axis of the upper gimbal, platform frame */
+    double height;                 /* neutral height of the platform frame, m */
+} Platform;
+
+typedef struct {
+    double L[3];     /* leg vector B_i - A_i, base frame, m */
+    double length;   /* |L_i|, m */
+    double Z[3];     /* unit leg axis */
+    double Xm[3];    /* cross axis of the upper gimbal */
+    double Xn[3];    /* cross axis of the lower gimbal */
+    double am;       /* |Z x G_mi| */
+    double an;       /* |Z x G_ni| */
+    double Gm[3];    /* G_mi in the base frame */
+    double psi;      /* twist, rad */
+} Leg;
+
+/* Joints on circles of the given radii at the given angles (rad). A gimbal axis given
+ * as (0, 0, 0) means "horizontal and tangent to its circle at the joint". */
+void platform_setup(Platform *p, double base_radius, double platform_radius,
+                    const double base_angle[N_LEGS], const double platform_angle[N_LEGS],
+                    double height, const double gimbal_base[N_LEGS][3],
+                    const double gimbal_platform[N_LEGS][3]);
+
+/* R = Rz(yaw) Ry(pitch) Rx(roll) and its partial derivative with respect to angle k
+ * (0 roll, 1 pitch, 2 yaw). */
+void rotation_matrix(const double angles[3], double R[3][3]);
+void rotation_derivative(const double angles[3], int k, double dR[3][3]);
+
+/* Legs at `pose`. Returns 0, or 1 + i when leg i is degenerate (zero length, or a
+ * gimbal axis parallel to the leg). */
+int platform_legs(const Platform *p, const double pose[6], Leg legs[N_LEGS]);
+
+/* Directional derivatives of every leg length and twist along the pose change `dpose`
+ * (per unit of it): with dpose = pose rates these are the leg velocities and the
+ * coupling angular velocities omega_si. */
+void platform_leg_rates(const Platform *p, const double pose[6], const Leg legs[N_LEGS],
+                        const double dpose[6], double dlength[N_LEGS], double dpsi[N_LEGS]);
+
+/* Jacobians: dlength[i][k] = d length_i / d pose_k and dpsi[i][k] = d psi_i / d pose_k. */
+void platform_jacobian(const Platform *p, const double pose[6], const Leg legs[N_LEGS],
+                       double dlength[N_LEGS][6], double dpsi[N_LEGS][6]);
+
+/* Solve A x = b (6 x 6) by LU with partial pivoting; false when A is singular (a pivot
+ * below 1e-12 of the largest entry). A and b are overwritten. */
+bool solve6(double A[6][6], double b[6], double x[6]);
+
+#endif /* PLATFORM_H */
