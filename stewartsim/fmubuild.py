@@ -130,11 +130,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("components", nargs="*", help="component names (default: all)")
     parser.add_argument("--jobs", "-j", type=int, help="parallel compile jobs")
     parser.add_argument("--quiet", "-q", action="store_true", help="hide CMake's output")
+    parser.add_argument("--build-dir", type=Path, help="CMake build folder (default: build/)")
     args = parser.parse_args(argv)
     if shutil.which("cmake") is None:
         print("error: cmake is not on PATH", file=sys.stderr)
         return 2
-    for path in build(args.components or None, jobs=args.jobs, quiet=args.quiet):
+    for path in build(args.components or None, build_dir=args.build_dir, jobs=args.jobs, quiet=args.quiet):
         print(path.relative_to(ROOT))
     return 0
 
