@@ -1,0 +1,95 @@
+/* Native benchmark harness: load an FMI 2.0 co-simulation binary and step it in a tight
+ * loop, driving chosen Real inputs with offset + amplitude * sin(2 pi f t), and print the
+ * cost of one step (set inputs + fmi2DoStep) in microseconds as one JSON line.
+ *
+ *   fmu_bench LIBRARY GUID STEPS STEP_SIZE FREQ_HZ VR:OFFSET:AMPLITUDE [VR:OFFSET:AMPLITUDE ...]
+ *
+ * Run by benchmarks/bench_kinematics.py, which compares it with stepping the same FMU
+ * from fmpy in the same script.
+ */
+#define _POSIX_C_SOURCE 199309L
+#include <dlfcn.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "fmi2Functions.h"
+
+#define MAX_INPUTS 64
+
+static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
+                   fmi2String category, fmi2String message, ...) {
+    (void)env;
+    if (status > fmi2OK) fprintf(stderr, "[%s] %s: %s\n", name, category, message);
+}
+
+static double now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+#define LOAD(name)                                                               \
+    name##TYPE *name = (name##TYPE *)dlsym(lib, #name);                          \
+    if (!name) {                                                                 \
+        fprintf(stderr, "missing symbol %s\n", #name);                           \
+        return 2;                                                                \
+    }
+
+int main(int argc, char **argv) {
+    if (argc < 7) {
+        fprintf(stderr, "usage: %s LIBRARY GUID STEPS STEP_SIZE FREQ_HZ VR:OFFSET:AMPLITUDE...\n",
+                argv[0]);
+        return 2;
+    }
+    void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    if (!lib) {
+        fprintf(stderr, "cannot load %s: %s\n", argv[1], dlerror());
+        return 2;
+    }
+    LOAD(fmi2Instantiate)
+    LOAD(fmi2SetupExperiment)
+    LOAD(fmi2EnterInitializationMode)
+    LOAD(fmi2ExitInitializationMode)
+    LOAD(fmi2SetReal)
+    LOAD(fmi2DoStep)
+    LOAD(fmi2FreeInstance)
+
+    long steps = atol(argv[3]);
+    double h = atof(argv[4]), freq = atof(argv[5]);
+    int n = 0;
+    fmi2ValueReference vr[MAX_INPUTS];
+    double offset[MAX_INPUTS], amplitude[MAX_INPUTS], value[MAX_INPUTS];
+    for (int k = 6; k < argc && n < MAX_INPUTS; k++, n++) {
+        unsigned int r;
+        if (sscanf(argv[k], "%u:%lf:%lf", &r, &offset[n], &amplitude[n]) != 3) {
+            fprintf(stderr, "bad input spec %s (want VR:OFFSET:AMPLITUDE)\n", argv[k]);
+            return 2;
+        }
+        vr[n] = r;
+    }
+    fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+    fmi2Component c = fmi2Instantiate("bench", fmi2CoSimulation, argv[2], "", &callbacks,
+                                      fmi2False, fmi2False);
+    if (!c) return 1;
+    if (fmi2SetupExperiment(c, fmi2False, 0, 0, fmi2False, 0) > fmi2Warning ||
+        fmi2EnterInitializationMode(c) > fmi2Warning ||
+        fmi2ExitInitializationMode(c) > fmi2Warning)
+        return 1;
+    long failures = 0;
+    double t0 = now();
+    for (long k = 0; k < steps; k++) {
+        double t = k * h;
+        double s = sin(6.283185307179586 * freq * t);
+        for (int i = 0; i < n; i++) value[i] = offset[i] + amplitude[i] * s;
+        fmi2SetReal(c, vr, n, value);
+        if (fmi2DoStep(c, t, h, fmi2True) > fmi2Warning) failures++;
+    }
+    double elapsed = now() - t0;
+    fmi2FreeInstance(c);
+    printf("{\"steps\": %ld, \"us_per_step\": %.4f, \"failures\": %ld}\n", steps,
+           1e6 * elapsed / steps, failures);
+    return 0;
+}
