@@ -7,7 +7,8 @@
  * so the pose solves r_i(pose) = |L_i(pose)| - c (psi_i(pose) - psi_i,home) - l_i,home - q_i = 0
  * with c = hand Da / (2 pi). Newton-Raphson with the analytic Jacobian
  * J = d|L|/dpose - c dpsi/dpose (common/platform.c), warm-started from the previous
- * pose. Pose rates solve J dpose/dt = dq/dt.
+ * pose (or from neutral while the input solver.cold_start is true). Pose rates solve
+ * J dpose/dt = dq/dt.
  */
 #include "fmi_common.h"
 #include "geometry.h"
@@ -30,31 +31,22 @@ static void write_pose(ModelInstance *comp, const double pose[6], const double r
     M(rate_roll) = rate[3]; M(rate_pitch) = rate[4]; M(rate_yaw) = rate[5];
 }
 
-static Status solve(ModelInstance *comp) {
-    Platform p;
-    Status status = geometry_from_model(comp, &p);
-    check_nonnegative(comp, &status, "screw.lead", M(screw_lead));
-    check_positive(comp, &status, "solver.tolerance", M(tolerance));
-    if (M(screw_hand) != 1 && M(screw_hand) != -1)
-        status = log_status(comp, STATUS_ERROR, "parameter screw.hand = %d must be +1 or -1",
-                            M(screw_hand));
-    if (M(max_iterations) < 1)
-        status = log_status(comp, STATUS_ERROR, "parameter solver.max_iterations = %d must be >= 1",
-                            M(max_iterations));
-    if (status > STATUS_WARNING) return status;
-
+static Status solve(ModelInstance *comp, const Platform *pl) {
     const double c = M(screw_hand) * M(screw_lead) / TWO_PI;
     const double neutral[6] = {0};
     Leg home[N_LEGS], legs[N_LEGS];
-    platform_legs(&p, neutral, home);
+    platform_legs(pl, neutral, home);
 
-    double pose[6], start[6], r[N_LEGS], J[N_LEGS][6], dpsi[N_LEGS][6], dx[6];
-    read_pose(comp, pose);
-    memcpy(start, pose, sizeof(start));
+    double pose[6], start[6], r[N_LEGS], J[N_LEGS][6], Jlast[N_LEGS][6], dpsi[N_LEGS][6], dx[6];
+    read_pose(comp, start);
+    if (M(cold_start))
+        memset(pose, 0, sizeof(pose));
+    else
+        memcpy(pose, start, sizeof(pose));
     int it = 0, bad = 0;
     double worst_r = INFINITY;
     for (;;) {
-        bad = platform_legs(&p, pose, legs);
+        bad = platform_legs(pl, pose, legs);
         if (bad) break;
         worst_r = 0;
         for (int i = 0; i < N_LEGS; i++) {
@@ -63,11 +55,12 @@ static Status solve(ModelInstance *comp) {
             worst_r = fmax(worst_r, fabs(r[i]));
         }
         if (worst_r < M(tolerance) || it >= M(max_iterations)) break;
-        platform_jacobian(&p, pose, legs, J, dpsi);
+        platform_jacobian(pl, pose, legs, J, dpsi);
         for (int i = 0; i < N_LEGS; i++) {
             for (int k = 0; k < 6; k++) J[i][k] -= c * dpsi[i][k];
             r[i] = -r[i];
         }
+        memcpy(Jlast, J, sizeof(J));
         it++;
         if (!solve6(J, r, dx)) {
             bad = -1;
@@ -104,14 +97,16 @@ static Status solve(ModelInstance *comp) {
                           M(actuator_position[2]), M(actuator_position[3]),
                           M(actuator_position[4]), M(actuator_position[5]));
     }
-    /* pose rates: J dpose/dt = dq/dt */
-    platform_jacobian(&p, pose, legs, J, dpsi);
-    double qdot[N_LEGS], rate[6];
-    for (int i = 0; i < N_LEGS; i++) {
-        for (int k = 0; k < 6; k++) J[i][k] -= c * dpsi[i][k];
-        qdot[i] = M(actuator_velocity[i]);
+    /* pose rates: J dpose/dt = dq/dt, with the Jacobian of the last Newton iterate (it
+     * differs from the one at the solution by the size of the last step, below 1e-6) */
+    if (it == 0) {
+        platform_jacobian(pl, pose, legs, Jlast, dpsi);
+        for (int i = 0; i < N_LEGS; i++)
+            for (int k = 0; k < 6; k++) Jlast[i][k] -= c * dpsi[i][k];
     }
-    if (!solve6(J, qdot, rate))
+    double qdot[N_LEGS], rate[6];
+    for (int i = 0; i < N_LEGS; i++) qdot[i] = M(actuator_velocity[i]);
+    if (!solve6(Jlast, qdot, rate))
         return log_status(comp, STATUS_DISCARD, "t = %g s: the platform is at a singular pose",
                           comp->time);
     write_pose(comp, pose, rate);
@@ -123,10 +118,25 @@ static Status solve(ModelInstance *comp) {
     return STATUS_OK;
 }
 
-Status model_initialize(ModelInstance *comp) { return solve(comp); }
+Status model_initialize(ModelInstance *comp) {
+    Platform p;
+    Status status = geometry_from_model(comp, &p);
+    check_nonnegative(comp, &status, "screw.lead", M(screw_lead));
+    check_positive(comp, &status, "solver.tolerance", M(tolerance));
+    if (M(screw_hand) != 1 && M(screw_hand) != -1)
+        status = log_status(comp, STATUS_ERROR, "parameter screw.hand = %d must be +1 or -1",
+                            M(screw_hand));
+    if (M(max_iterations) < 1)
+        status = log_status(comp, STATUS_ERROR, "parameter solver.max_iterations = %d must be >= 1",
+                            M(max_iterations));
+    if (status > STATUS_WARNING) return status;
+    return solve(comp, &p);
+}
 
 Status model_do_step(ModelInstance *comp, double t, double h) {
     (void)t;
     (void)h;
-    return solve(comp);
+    Platform p;
+    geometry_platform(comp, &p);
+    return solve(comp, &p);
 }

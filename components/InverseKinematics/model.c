@@ -10,24 +10,17 @@
 #include "fmi_common.h"
 #include "geometry.h"
 
-static Status calculate(ModelInstance *comp) {
-    Platform p;
-    Status status = geometry_from_model(comp, &p);
-    if (status > STATUS_WARNING) return status;
-    if (!(M(stroke_min) < M(stroke_max)))
-        return log_status(comp, STATUS_ERROR,
-                          "parameters leg.stroke_min = %g m and leg.stroke_max = %g m contradict "
-                          "each other (min must be below max)", M(stroke_min), M(stroke_max));
+static Status calculate(ModelInstance *comp, const Platform *p) {
     const double neutral[6] = {0};
     const double pose[6] = {M(pose_x), M(pose_y), M(pose_z), M(pose_roll), M(pose_pitch), M(pose_yaw)};
     const double rate[6] = {M(rate_x), M(rate_y), M(rate_z), M(rate_roll), M(rate_pitch), M(rate_yaw)};
     Leg home[N_LEGS], legs[N_LEGS];
-    platform_legs(&p, neutral, home);
-    int bad = platform_legs(&p, pose, legs);
+    platform_legs(p, neutral, home);
+    int bad = platform_legs(p, pose, legs);
     if (bad)
         return log_status(comp, STATUS_ERROR, "pose puts leg %d through its own joint", bad);
     double dpsi[N_LEGS];
-    platform_leg_rates(&p, pose, legs, rate, M(leg_velocity), dpsi);
+    platform_leg_rates(p, pose, legs, rate, M(leg_velocity), dpsi);
     int violations = 0;
     for (int i = 0; i < N_LEGS; i++) {
         M(leg_length[i]) = legs[i].length;
@@ -47,10 +40,21 @@ static Status calculate(ModelInstance *comp) {
     return violations ? STATUS_WARNING : STATUS_OK;
 }
 
-Status model_initialize(ModelInstance *comp) { return calculate(comp); }
+Status model_initialize(ModelInstance *comp) {
+    Platform p;
+    Status status = geometry_from_model(comp, &p);
+    if (status > STATUS_WARNING) return status;
+    if (!(M(stroke_min) < M(stroke_max)))
+        return log_status(comp, STATUS_ERROR,
+                          "parameters leg.stroke_min = %g m and leg.stroke_max = %g m contradict "
+                          "each other (min must be below max)", M(stroke_min), M(stroke_max));
+    return calculate(comp, &p);
+}
 
 Status model_do_step(ModelInstance *comp, double t, double h) {
     (void)t;
     (void)h;
-    return calculate(comp);
+    Platform p;
+    geometry_platform(comp, &p);
+    return calculate(comp, &p);
 }

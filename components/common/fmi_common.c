@@ -283,7 +283,13 @@ Status common_begin_get(ModelInstance *comp, const char *f, size_t nvr, size_t n
     if (nvr != nValues)
         return log_status(comp, STATUS_ERROR, "%s: expected nValues = %zu but was %zu", f, nvr,
                           nValues);
-    if (comp->state == STATE_INITIALIZATION && comp->dirty)
+    return STATUS_OK;
+}
+
+/* During initialisation an output read after a set is recomputed from the new values. */
+static Status fresh(ModelInstance *comp, const char *f, const VariableInfo *v) {
+    if (v && v->causality == CAUSALITY_OUTPUT && comp->state == STATE_INITIALIZATION &&
+        comp->dirty)
         return calculate(comp, f);
     return STATUS_OK;
 }
@@ -342,6 +348,7 @@ static Status lookup(ModelInstance *comp, const char *f, unsigned int vr, VarTyp
 Status common_get_float64(ModelInstance *comp, const char *f, unsigned int vr, double *value) {
     const VariableInfo *v;
     Status s = lookup(comp, f, vr, TYPE_FLOAT64, false, &v);
+    if (s == STATUS_OK) s = fresh(comp, f, v);
     if (s == STATUS_OK) *value = v ? *(double *)address(comp, v) : comp->time;
     return s;
 }
@@ -349,6 +356,7 @@ Status common_get_float64(ModelInstance *comp, const char *f, unsigned int vr, d
 Status common_get_int32(ModelInstance *comp, const char *f, unsigned int vr, int32_t *value) {
     const VariableInfo *v;
     Status s = lookup(comp, f, vr, TYPE_INT32, false, &v);
+    if (s == STATUS_OK) s = fresh(comp, f, v);
     if (s == STATUS_OK) *value = *(int *)address(comp, v);
     return s;
 }
@@ -356,6 +364,7 @@ Status common_get_int32(ModelInstance *comp, const char *f, unsigned int vr, int
 Status common_get_boolean(ModelInstance *comp, const char *f, unsigned int vr, bool *value) {
     const VariableInfo *v;
     Status s = lookup(comp, f, vr, TYPE_BOOLEAN, false, &v);
+    if (s == STATUS_OK) s = fresh(comp, f, v);
     if (s == STATUS_OK) *value = *(bool *)address(comp, v);
     return s;
 }

@@ -8,6 +8,22 @@
 
 #include <math.h>
 
+/* The Platform of parameters that geometry_from_model has already checked (at
+ * initialisation): for use in model_do_step, where the checks would be repeated work. */
+static inline void geometry_platform(ModelInstance *comp, Platform *p) {
+    double gb[N_LEGS][3], gp[N_LEGS][3];
+    for (int i = 0; i < N_LEGS; i++) {
+        gb[i][0] = M(gimbal_base_x[i]);
+        gb[i][1] = M(gimbal_base_y[i]);
+        gb[i][2] = M(gimbal_base_z[i]);
+        gp[i][0] = M(gimbal_platform_x[i]);
+        gp[i][1] = M(gimbal_platform_y[i]);
+        gp[i][2] = M(gimbal_platform_z[i]);
+    }
+    platform_setup(p, M(base_radius), M(platform_radius), M(base_angle), M(platform_angle),
+                   M(neutral_height), gb, gp);
+}
+
 /* Build the Platform from the geometry parameters; log and return an error for a
  * non-positive radius or height, a non-finite value, or a geometry that is singular
  * at the neutral pose (e.g. coincident joints). */
@@ -16,24 +32,8 @@ static inline Status geometry_from_model(ModelInstance *comp, Platform *p) {
     check_positive(comp, &status, "geometry.base_radius", M(base_radius));
     check_positive(comp, &status, "geometry.platform_radius", M(platform_radius));
     check_positive(comp, &status, "geometry.neutral_height", M(neutral_height));
-    double gb[N_LEGS][3], gp[N_LEGS][3];
-    for (int i = 0; i < N_LEGS; i++) {
-        check_finite(comp, &status, "geometry.base_joint[i].angle", M(base_angle[i]));
-        check_finite(comp, &status, "geometry.platform_joint[i].angle", M(platform_angle[i]));
-        gb[i][0] = M(gimbal_base_x[i]);
-        gb[i][1] = M(gimbal_base_y[i]);
-        gb[i][2] = M(gimbal_base_z[i]);
-        gp[i][0] = M(gimbal_platform_x[i]);
-        gp[i][1] = M(gimbal_platform_y[i]);
-        gp[i][2] = M(gimbal_platform_z[i]);
-        for (int k = 0; k < 3; k++) {
-            check_finite(comp, &status, "geometry.base_gimbal[i]", gb[i][k]);
-            check_finite(comp, &status, "geometry.platform_gimbal[i]", gp[i][k]);
-        }
-    }
     if (status > STATUS_WARNING) return status;
-    platform_setup(p, M(base_radius), M(platform_radius), M(base_angle), M(platform_angle),
-                   M(neutral_height), gb, gp);
+    geometry_platform(comp, p);
     const double neutral[6] = {0};
     Leg legs[N_LEGS];
     int bad = platform_legs(p, neutral, legs);
