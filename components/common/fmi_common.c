@@ -349,7 +349,7 @@ Status common_get_float64(ModelInstance *comp, const char *f, unsigned int vr, d
     const VariableInfo *v;
     Status s = lookup(comp, f, vr, TYPE_FLOAT64, false, &v);
     if (s == STATUS_OK) s = fresh(comp, f, v);
-    if (s == STATUS_OK) *value = v ? *(double *)address(comp, v) : comp->time;
+    if (s <= STATUS_WARNING) *value = v ? *(double *)address(comp, v) : comp->time;
     return s;
 }
 
@@ -357,7 +357,7 @@ Status common_get_int32(ModelInstance *comp, const char *f, unsigned int vr, int
     const VariableInfo *v;
     Status s = lookup(comp, f, vr, TYPE_INT32, false, &v);
     if (s == STATUS_OK) s = fresh(comp, f, v);
-    if (s == STATUS_OK) *value = *(int *)address(comp, v);
+    if (s <= STATUS_WARNING) *value = *(int *)address(comp, v);
     return s;
 }
 
@@ -365,7 +365,7 @@ Status common_get_boolean(ModelInstance *comp, const char *f, unsigned int vr, b
     const VariableInfo *v;
     Status s = lookup(comp, f, vr, TYPE_BOOLEAN, false, &v);
     if (s == STATUS_OK) s = fresh(comp, f, v);
-    if (s == STATUS_OK) *value = *(bool *)address(comp, v);
+    if (s <= STATUS_WARNING) *value = *(bool *)address(comp, v);
     return s;
 }
 

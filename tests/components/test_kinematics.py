@@ -292,3 +292,15 @@ def test_pose_rates_round_trip_through_leg_velocities(version):
         assert np.max(np.abs(got - rates)) < 1e-6 * np.max(np.abs(rates))
     ik.close()
     fk.close()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_outputs_read_during_initialisation_follow_the_inputs_even_with_a_warning(version):
+    """Regression: a recalculation on read that returned a warning (out of stroke) used to
+    leave the value uncopied, so the first output read 0."""
+    ik = Slave.load("InverseKinematics", version)
+    ik.enter_initialization()
+    ik.set({"pose.z": 0.5})
+    first, second = ik.get(["leg[1].position", "leg[2].position"])
+    assert first > 0.3 and first == pytest.approx(second, abs=1e-3)
+    ik.close()
