@@ -23,7 +23,7 @@ foreach(name IN LISTS COMPONENTS)
             ${CMAKE_SOURCE_DIR}/components/${name}/model.c
             ${COMMON}/fmi_common.c
             ${COMMON}/fmi${version}_api.c
-            ${COMMON}/platform.c)
+            ${COMMON}/platform.c ${COMMON}/rsps.c)
         target_include_directories(${target} PRIVATE ${GEN_DIR}/${name} ${COMMON} ${FMI_HEADERS})
         target_compile_options(${target} PRIVATE -Wall -Wextra -Werror -O2)
         target_link_libraries(${target} PRIVATE m)

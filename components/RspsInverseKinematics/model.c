@@ -1,0 +1,81 @@
+/* RspsInverseKinematics: leg lengths and hinge rail angles of the 6-RSPS platform (paper 001)
+ * from the pose and each hinge's own deviation (common/rsps.h for the frames):
+ *
+ *   theta_Bi = c_i + varphi + s_i (beta + delta_i),   dtheta_Bi/dt = dvarphi/dt + s_i ddelta_i/dt
+ *   L_i = P + R A_i - B_i(theta_Bi),   l_i = |L_i|
+ *   dl_i/dt = Z_i . (dP/dt + dR/dt A_i - dB_i/dtheta_Bi dtheta_Bi/dt),   Z_i = L_i / l_i
+ *
+ * with R = Rz(varphi) Ry(phi) Rx(psi). The hinge angles are continuous: varphi may turn
+ * any number of times. The actuator position is l_i minus the neutral length (pose
+ * (0, 0, neutral_height, 0, 0, 0), delta = 0). A pose that needs a leg outside
+ * [stroke_min, stroke_max] is reported through in_stroke, stroke_violations and a logged
+ * warning, never clipped. Deviations that make a slider pass its neighbour are an error.
+ */
+#include "fmi_common.h"
+#include "rsps.h"
+
+static Status calculate(ModelInstance *comp, const RspsGeometry *g) {
+    const double pose[6] = {M(pose_x), M(pose_y), M(pose_z), M(pose_psi), M(pose_phi),
+                            M(pose_varphi)};
+    const double rate[6] = {M(rate_x), M(rate_y), M(rate_z), M(rate_psi), M(rate_phi),
+                            M(rate_varphi)};
+    double theta[N_LEGS], theta_rate[N_LEGS], home[N_LEGS], gap = 0;
+    RspsLeg legs[N_LEGS];
+
+    /* rail order checked on the deviations alone (varphi = 0), as stewartsim.rsps does */
+    rsps_hinge_angles(g, 0.0, M(deviation), theta);
+    int k = rsps_rail_order(theta, &gap);
+    if (k)
+        return log_status(comp, STATUS_ERROR,
+                          "t = %g s: hinge deviations break the rail order (sliders cannot pass "
+                          "each other): a gap of %g rad from hinge %d to hinge %d (deviations "
+                          "[%g %g %g %g %g %g] rad)", comp->time, gap, k, k % N_LEGS + 1,
+                          M(deviation[0]), M(deviation[1]), M(deviation[2]), M(deviation[3]),
+                          M(deviation[4]), M(deviation[5]));
+
+    rsps_hinge_angles(g, pose[5], M(deviation), theta);
+    rsps_hinge_rates(g, rate[5], M(deviation_rate), theta_rate);
+    int bad = rsps_legs(g, pose, theta, legs);
+    if (bad)
+        return log_status(comp, STATUS_ERROR, "t = %g s: the pose puts platform joint %d on "
+                          "its hinge (leg %d of zero length)", comp->time, bad, bad);
+    if (!rsps_neutral_lengths(g, home))
+        return log_status(comp, STATUS_ERROR, "geometry: a leg has zero length at the neutral "
+                          "pose");
+    rsps_leg_rates(g, pose, theta, legs, rate, theta_rate, M(leg_velocity));
+
+    int violations = 0;
+    for (int i = 0; i < N_LEGS; i++) {
+        M(leg_length[i]) = legs[i].length;
+        M(leg_position[i]) = legs[i].length - home[i];
+        M(hinge_angle[i]) = theta[i];
+        M(hinge_rate[i]) = theta_rate[i];
+        if (M(leg_position[i]) < M(stroke_min) || M(leg_position[i]) > M(stroke_max))
+            violations |= 1 << i;
+    }
+    if (violations && violations != M(stroke_violations)) {
+        for (int i = 0; i < N_LEGS; i++)
+            if (violations & (1 << i))
+                log_warning(comp, "t = %g s: leg %d needs actuator position %.6f m (length "
+                            "%.6f m), outside its stroke [%g, %g] m", comp->time, i + 1,
+                            M(leg_position[i]), M(leg_length[i]), M(stroke_min), M(stroke_max));
+    }
+    M(stroke_violations) = violations;
+    M(in_stroke) = violations == 0;
+    return violations ? STATUS_WARNING : STATUS_OK;
+}
+
+Status model_initialize(ModelInstance *comp) {
+    RspsGeometry g;
+    Status status = rsps_geometry_from_model(comp, &g);
+    if (status > STATUS_WARNING) return status;
+    return calculate(comp, &g);
+}
+
+Status model_do_step(ModelInstance *comp, double t, double h) {
+    (void)t;
+    (void)h;
+    RspsGeometry g;
+    rsps_geometry(comp, &g);
+    return calculate(comp, &g);
+}

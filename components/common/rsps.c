@@ -1,0 +1,285 @@
+/* Kinematics of the 6-RSPS platform of paper 001 (see rsps.h). */
+#include "rsps.h"
+
+#include <math.h>
+#include <string.h>
+
+#define PI 3.14159265358979323846
+#define TWO_PI (2.0 * PI)
+
+static double dot3(const double a[3], const double b[3]) {
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+static void mat_vec3(const double A[3][3], const double x[3], double y[3]) {
+    for (int r = 0; r < 3; r++) y[r] = A[r][0] * x[0] + A[r][1] * x[1] + A[r][2] * x[2];
+}
+
+/* angle + 2 pi k for the integer k that brings it nearest to reference */
+static double wrap_to(double angle, double reference) {
+    return angle + TWO_PI * round((reference - angle) / TWO_PI);
+}
+
+void rsps_setup(RspsGeometry *g, double r_B, double r_A, double alpha, double beta,
+                double joint_height, double neutral_height) {
+    g->r_B = r_B;
+    g->r_A = r_A;
+    g->alpha = alpha;
+    g->beta = beta;
+    g->joint_height = joint_height;
+    g->neutral_height = neutral_height;
+    for (int i = 0; i < N_LEGS; i++) {
+        int n = i + 1;                       /* the paper's hinge number */
+        bool odd = n % 2 == 1;
+        g->side[i] = odd ? -1.0 : 1.0;
+        double base_centre = (odd ? n : n - 1) * (PI / 3.0);
+        double platform_centre = (odd ? n - 1 : n) * (PI / 3.0);
+        double theta_a = platform_centre - g->side[i] * alpha;
+        g->A[i][0] = r_A * cos(theta_a);
+        g->A[i][1] = r_A * sin(theta_a);
+        g->A[i][2] = joint_height;
+        g->nominal[i] = base_centre + g->side[i] * beta;
+    }
+}
+
+void rsps_hinge_angles(const RspsGeometry *g, double varphi, const double delta[N_LEGS],
+                       double theta[N_LEGS]) {
+    for (int i = 0; i < N_LEGS; i++) {
+        int n = i + 1;
+        double base_centre = (n % 2 == 1 ? n : n - 1) * (PI / 3.0);
+        theta[i] = base_centre + varphi + g->side[i] * (g->beta + delta[i]);
+    }
+}
+
+void rsps_hinge_rates(const RspsGeometry *g, double varphi_rate, const double delta_rate[N_LEGS],
+                      double theta_rate[N_LEGS]) {
+    for (int i = 0; i < N_LEGS; i++) theta_rate[i] = varphi_rate + g->side[i] * delta_rate[i];
+}
+
+double rsps_hinge_yaw(const RspsGeometry *g, const double theta[N_LEGS]) {
+    double sum = 0;
+    for (int i = 0; i < N_LEGS; i++) sum += theta[i] - g->nominal[i];
+    return sum / N_LEGS;
+}
+
+int rsps_rail_order(const double theta[N_LEGS], double *gap) {
+    for (int k = 0; k < N_LEGS; k++) {
+        double next = k + 1 < N_LEGS ? theta[k + 1] : theta[0] + TWO_PI;
+        double d = next - theta[k];
+        if (!(d > 0)) {
+            if (gap) *gap = d;
+            return 1 + k;
+        }
+    }
+    return 0;
+}
+
+int rsps_legs(const RspsGeometry *g, const double pose[6], const double theta[N_LEGS],
+              RspsLeg legs[N_LEGS]) {
+    double R[3][3];
+    rotation_matrix(&pose[3], R);
+    int bad = 0;
+    for (int i = 0; i < N_LEGS; i++) {
+        RspsLeg *leg = &legs[i];
+        const double B[3] = {g->r_B * cos(theta[i]), g->r_B * sin(theta[i]), 0.0};
+        mat_vec3(R, g->A[i], leg->RA);
+        for (int k = 0; k < 3; k++) leg->L[k] = pose[k] + leg->RA[k] - B[k];
+        leg->length = sqrt(dot3(leg->L, leg->L));
+        if (!(leg->length > 0)) {
+            if (!bad) bad = 1 + i;
+            for (int k = 0; k < 3; k++) leg->Z[k] = 0;
+            continue;
+        }
+        for (int k = 0; k < 3; k++) leg->Z[k] = leg->L[k] / leg->length;
+    }
+    return bad;
+}
+
+void rsps_pose_jacobian(const RspsGeometry *g, const double pose[6], const RspsLeg legs[N_LEGS],
+                        double J[N_LEGS][6]) {
+    double dR[3][3][3];
+    for (int k = 0; k < 3; k++) rotation_derivative(&pose[3], k, dR[k]);
+    for (int i = 0; i < N_LEGS; i++) {
+        for (int k = 0; k < 3; k++) J[i][k] = legs[i].Z[k];
+        for (int k = 0; k < 3; k++) {
+            double dRA[3];
+            mat_vec3(dR[k], g->A[i], dRA);
+            J[i][3 + k] = dot3(legs[i].Z, dRA);
+        }
+    }
+}
+
+void rsps_hinge_jacobian(const RspsGeometry *g, const double theta[N_LEGS],
+                         const RspsLeg legs[N_LEGS], double dl_dtheta[N_LEGS]) {
+    for (int i = 0; i < N_LEGS; i++) {
+        const double dB[3] = {-g->r_B * sin(theta[i]), g->r_B * cos(theta[i]), 0.0};
+        dl_dtheta[i] = -dot3(legs[i].Z, dB);
+    }
+}
+
+void rsps_leg_rates(const RspsGeometry *g, const double pose[6], const double theta[N_LEGS],
+                    const RspsLeg legs[N_LEGS], const double pose_rate[6],
+                    const double theta_rate[N_LEGS], double dl[N_LEGS]) {
+    double J[N_LEGS][6], h[N_LEGS];
+    rsps_pose_jacobian(g, pose, legs, J);
+    rsps_hinge_jacobian(g, theta, legs, h);
+    for (int i = 0; i < N_LEGS; i++) {
+        double s = 0;
+        for (int k = 0; k < 6; k++) s += J[i][k] * pose_rate[k];
+        dl[i] = s + h[i] * theta_rate[i];
+    }
+}
+
+double rsps_condition(const double J[6][6]) {
+    double norm = 0, inverse_norm = 0;
+    for (int c = 0; c < 6; c++) {
+        double col = 0;
+        for (int r = 0; r < 6; r++) col += fabs(J[r][c]);
+        norm = fmax(norm, col);
+    }
+    for (int c = 0; c < 6; c++) {
+        double A[6][6], e[6] = {0}, x[6];
+        memcpy(A, J, sizeof(A));
+        e[c] = 1;
+        if (!solve6(A, e, x)) return INFINITY;
+        double col = 0;
+        for (int r = 0; r < 6; r++) col += fabs(x[r]);
+        inverse_norm = fmax(inverse_norm, col);
+    }
+    return isfinite(norm * inverse_norm) ? norm * inverse_norm : INFINITY;
+}
+
+/* Legs and residuals r_i = |L_i| - l_i at x; false when a leg has zero length. */
+static bool evaluate(const RspsGeometry *g, const double x[6], const double theta[N_LEGS],
+                     const double lengths[N_LEGS], RspsLeg legs[N_LEGS], double r[N_LEGS],
+                     int *bad) {
+    *bad = rsps_legs(g, x, theta, legs);
+    for (int i = 0; i < N_LEGS; i++) r[i] = legs[i].length - lengths[i];
+    return *bad == 0;
+}
+
+static double max_abs(const double r[N_LEGS]) {
+    double m = 0;
+    for (int i = 0; i < N_LEGS; i++) {
+        if (!isfinite(r[i])) return INFINITY;
+        m = fmax(m, fabs(r[i]));
+    }
+    return m;
+}
+
+static double norm2(const double r[N_LEGS]) {
+    double s = 0;
+    for (int i = 0; i < N_LEGS; i++) s += r[i] * r[i];
+    return sqrt(s);
+}
+
+RspsResult rsps_forward(const RspsGeometry *g, const double lengths[N_LEGS],
+                        const double theta[N_LEGS], bool cold, double tol, int max_iter,
+                        double max_condition, double pose[6], RspsSolve *info) {
+    RspsLeg legs[N_LEGS], legs_new[N_LEGS];
+    double r[N_LEGS], r_new[N_LEGS], x[6], x_new[6], J[N_LEGS][6], b[N_LEGS], step[6];
+    int bad = 0;
+    const double yaw_ref = rsps_hinge_yaw(g, theta);
+    memset(info, 0, sizeof(*info));
+    info->yaw_reference = yaw_ref;
+    info->condition = NAN;
+    if (cold) {
+        x[0] = 0; x[1] = 0; x[2] = g->neutral_height;
+        x[3] = 0; x[4] = 0; x[5] = yaw_ref;
+    } else {
+        memcpy(x, pose, sizeof(x));
+        x[5] = wrap_to(x[5], yaw_ref);
+    }
+
+    RspsResult result = RSPS_MAX_ITERATIONS;
+    bool ok = evaluate(g, x, theta, lengths, legs, r, &bad);
+    double residual = ok ? max_abs(r) : INFINITY;
+    int it = 0;
+    if (!ok) result = RSPS_DEGENERATE_LEG;
+    while (ok) {
+        if (residual <= tol) {
+            result = RSPS_CONVERGED;
+            break;
+        }
+        if (it >= max_iter) {
+            result = RSPS_MAX_ITERATIONS;
+            break;
+        }
+        it++;
+        rsps_pose_jacobian(g, x, legs, J);
+        for (int i = 0; i < N_LEGS; i++) b[i] = -r[i];
+        if (!solve6(J, b, step)) {
+            result = RSPS_SINGULAR_JACOBIAN;
+            break;
+        }
+        bool finite = true;
+        for (int k = 0; k < 6; k++) finite = finite && isfinite(step[k]);
+        if (!finite) {
+            result = RSPS_SINGULAR_JACOBIAN;
+            break;
+        }
+        /* halve the step until the residual norm decreases (or the step is 2^-21) */
+        const double norm_r = norm2(r);
+        double t = 1;
+        bool ok_new;
+        for (;;) {
+            for (int k = 0; k < 6; k++) x_new[k] = x[k] + t * step[k];
+            ok_new = evaluate(g, x_new, theta, lengths, legs_new, r_new, &bad);
+            if ((ok_new && norm2(r_new) < norm_r) || t < 0x1p-20) break;
+            t *= 0.5;
+        }
+        if (!ok_new) {
+            result = RSPS_DEGENERATE_LEG;
+            break;
+        }
+        memcpy(x, x_new, sizeof(x));
+        memcpy(legs, legs_new, sizeof(legs));
+        memcpy(r, r_new, sizeof(r));
+        residual = max_abs(r);
+        if (!isfinite(residual)) {
+            result = RSPS_DIVERGED;
+            break;
+        }
+    }
+    info->iterations = it;
+    info->residual = residual;
+    memcpy(info->r, r, sizeof(r));
+    info->degenerate_leg = result == RSPS_DEGENERATE_LEG ? bad : 0;
+
+    if (result == RSPS_CONVERGED) {
+        x[5] = wrap_to(x[5], yaw_ref);
+        double R[3][3];
+        rotation_matrix(&x[3], R);
+        if (evaluate(g, x, theta, lengths, legs, r, &bad)) {
+            rsps_pose_jacobian(g, x, legs, J);
+            info->condition = rsps_condition(J);
+        } else {
+            info->condition = INFINITY;
+        }
+        if (!(info->condition <= max_condition))
+            result = RSPS_SINGULAR_POSE;
+        else if (!(x[2] > 0 && R[2][2] > 0))
+            result = RSPS_MIRROR_MODE;
+        else if (!(fabs(x[5] - yaw_ref) < PI / 2))
+            result = RSPS_YAW_MODE;
+    }
+    memcpy(pose, x, sizeof(x));
+    info->result = result;
+    return result;
+}
+
+const char *rsps_result_text(RspsResult result) {
+    switch (result) {
+    case RSPS_CONVERGED: return "converged";
+    case RSPS_MAX_ITERATIONS: return "maximum number of iterations reached";
+    case RSPS_SINGULAR_JACOBIAN: return "singular Jacobian";
+    case RSPS_DIVERGED: return "diverged";
+    case RSPS_DEGENERATE_LEG: return "a leg of zero length";
+    case RSPS_SINGULAR_POSE: return "singular configuration";
+    case RSPS_MIRROR_MODE:
+        return "converged to another assembly mode (platform below the base or flipped)";
+    case RSPS_YAW_MODE:
+        return "converged to another assembly mode (yaw a quarter turn or more from the hinges)";
+    }
+    return "?";
+}
