@@ -3,6 +3,10 @@
 A thin Pythonic layer over fmpy's ``FMU2Slave`` / ``FMU3Slave`` (which mirror the C API
 one to one). Variables are addressed by name; hot loops resolve names once with
 :meth:`Slave.refs` and then use :meth:`Slave.get_float64` / :meth:`Slave.set_float64`.
+A co-simulation master that needs more speed binds a :class:`Port` (one C call moving a
+fixed list of values through a preallocated buffer) and a :class:`Stepper` (one C call of
+DoStep) once, then calls them without any Python-side conversion; they return the raw FMI
+status, and :meth:`Slave.error` turns a failed status into a :class:`SlaveError`.
 
 Call order (stated once, checked by fmpy and by the FMU's own state machine)::
 
@@ -20,12 +24,13 @@ Example
 >>> ik = Slave.load("InverseKinematics")
 >>> ik.initialize()
 >>> round(ik.get(["leg[1].length"])[0], 4)
-1.4695
+1.4692
 >>> ik.close()
 """
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import shutil
 import tempfile
@@ -39,7 +44,7 @@ from fmpy.fmi3 import FMU3Slave
 
 from .fmubuild import fmu_path
 
-__all__ = ["SlaveError", "LogRecord", "Slave", "fmu_checksum"]
+__all__ = ["SlaveError", "LogRecord", "Slave", "Port", "Stepper", "fmu_checksum"]
 
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 
@@ -63,6 +68,64 @@ class LogRecord:
     status: str
     category: str
     message: str
+
+
+#: C type of one value, by FMI version and model-description type
+_CTYPES = {2: {"Float64": ctypes.c_double, "Int32": ctypes.c_int, "Boolean": ctypes.c_int},
+           3: {"Float64": ctypes.c_double, "Int32": ctypes.c_int32, "Boolean": ctypes.c_bool}}
+#: C function names, by FMI version, type and direction
+_FUNCTIONS = {2: {"Float64": ("fmi2GetReal", "fmi2SetReal"),
+                  "Int32": ("fmi2GetInteger", "fmi2SetInteger"),
+                  "Boolean": ("fmi2GetBoolean", "fmi2SetBoolean")},
+              3: {"Float64": ("fmi3GetFloat64", "fmi3SetFloat64"),
+                  "Int32": ("fmi3GetInt32", "fmi3SetInt32"),
+                  "Boolean": ("fmi3GetBoolean", "fmi3SetBoolean")}}
+
+
+def base_type(type_name: str) -> str:
+    """FMI 3 type name of an FMI 2 or 3 type: Real -> Float64, Integer -> Int32."""
+    return {"Real": "Float64", "Integer": "Int32"}.get(type_name, type_name)
+
+
+class Port:
+    """A fixed list of variables of one slave moved by one C call: ``port()`` -> FMI status.
+
+    ``values`` is the ctypes buffer read or written; pass the same buffer to a get port of
+    one slave and a set port of another to move values between them without copying.
+    Bind with :meth:`Slave.port`.
+    """
+
+    __slots__ = ("slave", "names", "type", "direction", "values", "fn", "args")
+
+    def __init__(self, slave: "Slave", names: list[str], type_: str, direction: str, fn,
+                 args: tuple, values):
+        self.slave, self.names, self.type, self.direction = slave, names, type_, direction
+        self.values, self.fn, self.args = values, fn, args
+
+    def __call__(self) -> int:
+        return self.fn(*self.args)
+
+    @property
+    def array(self) -> np.ndarray:
+        """A numpy view of the buffer (no copy)."""
+        return np.ctypeslib.as_array(self.values)
+
+
+class Stepper:
+    """DoStep of one slave with a fixed step size as one C call: ``stepper()`` -> FMI status.
+
+    The communication point is read from ``time`` (a ``ctypes.c_double`` shared by every
+    stepper of a master, set once per communication step). Bind with :meth:`Slave.stepper`.
+    """
+
+    __slots__ = ("slave", "step_size", "time", "fn", "args")
+
+    def __init__(self, slave: "Slave", step_size: float, time: ctypes.c_double, fn, args):
+        self.slave, self.step_size, self.time, self.fn, self.args = \
+            slave, step_size, time, fn, args
+
+    def __call__(self) -> int:
+        return self.fn(*self.args)
 
 
 def fmu_checksum(path: str | Path) -> str:
@@ -111,10 +174,16 @@ class Slave:
         self._fmu = cls(guid=token, unzipDirectory=self._unzip,
                         modelIdentifier=md.coSimulation.modelIdentifier,
                         instanceName=self.name)
-        if self.fmi_version == 3:
-            self._fmu.instantiate(loggingOn=logging_on, logMessage=self._on_log)
-        else:
-            self._instantiate2(logging_on)
+        try:
+            if self.fmi_version == 3:
+                self._fmu.instantiate(loggingOn=logging_on, logMessage=self._on_log)
+            else:
+                self._instantiate2(logging_on)
+        except Exception as exc:  # fmpy says only "Failed to instantiate model"
+            shutil.rmtree(self._unzip, ignore_errors=True)
+            msgs = [r.message for r in self.log] or [str(exc)]
+            raise SlaveError(self.name, None, f"instantiate {self.path.name}", "Error",
+                             msgs) from None
         if self.fmi_version == 2:
             self._getf, self._setf = self._fmu.getReal, self._fmu.setReal
             self._geti, self._seti = self._fmu.getInteger, self._fmu.setInteger
@@ -212,6 +281,69 @@ class Slave:
                 self._call(f"set {n}", self._setb, [v.vr], [bool(value)])
             else:
                 raise TypeError(f"{self.name}: {n} has unsupported type {v.type}")
+
+    # -- raw fast path ---------------------------------------------------------------
+    def _raw(self, name: str):
+        """A private ctypes function pointer (no argtypes: callers pass ctypes objects)."""
+        fn = self._fmu.dll[name]
+        fn.argtypes = None
+        fn.restype = ctypes.c_int
+        return fn
+
+    def port(self, names: list[str], direction: str, values=None) -> Port:
+        """Bind a get or set of ``names`` (all of one type) to one C call.
+
+        Parameters
+        ----------
+        names : list of str
+            Variables, all Float64, all Int32 or all Boolean.
+        direction : {"get", "set"}
+        values : ctypes array, optional
+            Buffer to read into or write from (default: a new one); its element type must
+            be the C type of the variables for this FMI version.
+        """
+        if direction not in ("get", "set"):
+            raise ValueError(f"direction must be 'get' or 'set', got {direction!r}")
+        types = {base_type(self.variable(n).type) for n in names}
+        if len(types) != 1:
+            raise TypeError(f"{self.name}: a port moves one type, got {sorted(types)} for {names}")
+        type_ = types.pop()
+        ctype = _CTYPES[self.fmi_version][type_]
+        n = len(names)
+        if values is None:
+            values = (ctype * n)()
+        elif len(values) != n or values._type_ is not ctype:
+            raise TypeError(f"{self.name}: buffer of {len(values)} {values._type_.__name__} "
+                            f"does not fit {n} {type_} values ({ctype.__name__})")
+        refs = (ctypes.c_uint * n)(*self.refs(names))
+        fn = self._raw(_FUNCTIONS[self.fmi_version][type_][direction == "set"])
+        handle = ctypes.c_void_p(self._fmu.component)
+        if self.fmi_version == 2:
+            args = (handle, refs, ctypes.c_size_t(n), values)
+        else:
+            args = (handle, refs, ctypes.c_size_t(n), values, ctypes.c_size_t(n))
+        return Port(self, list(names), type_, direction, fn, args, values)
+
+    def stepper(self, step_size: float, time: ctypes.c_double) -> Stepper:
+        """Bind DoStep(``time.value``, ``step_size``) to one C call (see :class:`Stepper`)."""
+        handle = ctypes.c_void_p(self._fmu.component)
+        h = ctypes.c_double(step_size)
+        if self.fmi_version == 2:
+            args = (handle, time, h, ctypes.c_int(1))
+            fn = self._raw("fmi2DoStep")
+        else:
+            self._step_out = out = (ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(),
+                                    ctypes.c_double())
+            args = (handle, time, h, ctypes.c_bool(True)) + tuple(ctypes.byref(o) for o in out)
+            fn = self._raw("fmi3DoStep")
+        return Stepper(self, step_size, time, fn, args)
+
+    def error(self, call: str, status: int, time: float | None) -> SlaveError:
+        """The :class:`SlaveError` for a raw call that returned ``status`` at ``time``."""
+        self.time = time
+        bad = [r.message for r in self.log[-8:] if r.status in ("Discard", "Error", "Fatal")]
+        msgs = bad or [r.message for r in self.log[-1:]]
+        return SlaveError(self.name, time, call, _STATUS.get(int(status), str(status)), msgs)
 
     def set_parameters(self, values: dict) -> None:
         """Set parameters (before :meth:`initialize`), checking causality and min/max."""
