@@ -45,9 +45,13 @@ static Status check_parameters(ModelInstance *comp, Platform *p) {
 
 /* The outputs from the inputs at one communication point. Nothing is written unless
  * every check passed, so a failed call leaves the last good outputs in place. */
-static Status calculate(ModelInstance *comp) {
+static Status calculate(ModelInstance *comp, bool initial) {
     Platform p;
-    Status status = check_parameters(comp, &p);
+    Status status = STATUS_OK;
+    if (initial)
+        status = check_parameters(comp, &p);
+    else
+        geometry_platform(comp, &p);  /* parameters were checked at initialisation */
     if (status > STATUS_WARNING) return status;
     for (int i = 0; i < N_LEGS; i++)
         if (!(M(theory_length[i]) > 0))
@@ -107,7 +111,7 @@ static Status calculate(ModelInstance *comp) {
     return status;
 }
 
-Status model_initialize(ModelInstance *comp) { return calculate(comp); }
+Status model_initialize(ModelInstance *comp) { return calculate(comp, true); }
 
 Status model_do_step(ModelInstance *comp, double t, double h) {
     (void)t;
@@ -118,7 +122,7 @@ Status model_do_step(ModelInstance *comp, double t, double h) {
         kept[i] = M(previous_correction[i]);
         M(previous_correction[i]) = M(correction[i]);
     }
-    Status status = calculate(comp);
+    Status status = calculate(comp, false);
     if (status > STATUS_WARNING)
         for (int i = 0; i < N_LEGS; i++) M(previous_correction[i]) = kept[i];
     return status;
