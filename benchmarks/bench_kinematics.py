@@ -22,19 +22,22 @@ FREQ = 0.5
 
 
 def inputs(name: str):
-    """(value references, offsets, amplitudes) driving a motion that keeps FK warm."""
+    """(value references, offsets, amplitudes, phases) of a smooth motion: FK gets actuator
+    velocities that match its positions, as in a closed loop."""
     md = read_model_description(str(fmu_path(name, 2)))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     if name == "InverseKinematics":
-        return ([vr["pose.yaw"], vr["pose.z"]], [0.0, 0.0], [np.radians(30), 0.05]), md.guid
+        return ([vr["pose.yaw"], vr["pose.z"]], [0.0, 0.0], [np.radians(30), 0.05], [0.0, 0.0]), md.guid
     legs = [vr[f"actuator[{i}].position"] for i in range(1, 7)]
-    return (legs, [0.0] * 6, [0.05] * 6), md.guid
+    rates = [vr[f"actuator[{i}].velocity"] for i in range(1, 7)]
+    w = 2 * np.pi * FREQ
+    return (legs + rates, [0.0] * 12, [0.05] * 6 + [0.05 * w] * 6, [0.0] * 6 + [np.pi / 2] * 6), md.guid
 
 
 def native(name: str, steps: int) -> float:
-    (vrs, off, amp), guid = inputs(name)
+    (vrs, off, amp, phase), guid = inputs(name)
     lib = ROOT / "build" / "fmi2" / name / f"{name}.so"
-    spec = [f"{r}:{float(o)!r}:{float(a)!r}" for r, o, a in zip(vrs, off, amp)]
+    spec = [f"{r}:{float(o)!r}:{float(a)!r}:{float(p)!r}" for r, o, a, p in zip(vrs, off, amp, phase)]
     out = subprocess.run([str(ROOT / "build" / "fmu_bench"), str(lib), guid, str(steps),
                           repr(H), repr(FREQ), *spec], capture_output=True, text=True, check=True)
     result = json.loads(out.stdout)
@@ -44,14 +47,14 @@ def native(name: str, steps: int) -> float:
 
 
 def through_fmpy(name: str, steps: int) -> float:
-    (vrs, off, amp), _ = inputs(name)
+    (vrs, off, amp, phase), _ = inputs(name)
     s = Slave.load(name, 2)
     s.initialize()
-    off, amp = np.array(off), np.array(amp)
+    off, amp, phase = np.array(off), np.array(amp), np.array(phase)
     t0 = time.perf_counter()
     for k in range(steps):
         t = k * H
-        s.set_float64(vrs, off + amp * np.sin(2 * np.pi * FREQ * t))
+        s.set_float64(vrs, off + amp * np.sin(2 * np.pi * FREQ * t + phase))
         s.step(t, H)
     elapsed = time.perf_counter() - t0
     s.close()

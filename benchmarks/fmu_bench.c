@@ -2,7 +2,10 @@
  * loop, driving chosen Real inputs with offset + amplitude * sin(2 pi f t), and print the
  * cost of one step (set inputs + fmi2DoStep) in microseconds as one JSON line.
  *
- *   fmu_bench LIBRARY GUID STEPS STEP_SIZE FREQ_HZ VR:OFFSET:AMPLITUDE [VR:OFFSET:AMPLITUDE ...]
+ *   fmu_bench LIBRARY GUID STEPS STEP_SIZE FREQ_HZ VR:OFFSET:AMPLITUDE[:PHASE] ...
+ *
+ * (PHASE in rad, default 0: pi/2 with AMPLITUDE * 2 pi FREQ drives a velocity input that
+ * matches a position input.)
  *
  * Run by benchmarks/bench_kinematics.py, which compares it with stepping the same FMU
  * from fmpy in the same script.
@@ -61,10 +64,11 @@ int main(int argc, char **argv) {
     double h = atof(argv[4]), freq = atof(argv[5]);
     int n = 0;
     fmi2ValueReference vr[MAX_INPUTS];
-    double offset[MAX_INPUTS], amplitude[MAX_INPUTS], value[MAX_INPUTS];
+    double offset[MAX_INPUTS], amplitude[MAX_INPUTS], phase[MAX_INPUTS], value[MAX_INPUTS];
     for (int k = 6; k < argc && n < MAX_INPUTS; k++, n++) {
         unsigned int r;
-        if (sscanf(argv[k], "%u:%lf:%lf", &r, &offset[n], &amplitude[n]) != 3) {
+        phase[n] = 0;
+        if (sscanf(argv[k], "%u:%lf:%lf:%lf", &r, &offset[n], &amplitude[n], &phase[n]) < 3) {
             fprintf(stderr, "bad input spec %s (want VR:OFFSET:AMPLITUDE)\n", argv[k]);
             return 2;
         }
@@ -82,8 +86,8 @@ int main(int argc, char **argv) {
     double t0 = now();
     for (long k = 0; k < steps; k++) {
         double t = k * h;
-        double s = sin(6.283185307179586 * freq * t);
-        for (int i = 0; i < n; i++) value[i] = offset[i] + amplitude[i] * s;
+        double w = 6.283185307179586 * freq * t;
+        for (int i = 0; i < n; i++) value[i] = offset[i] + amplitude[i] * sin(w + phase[i]);
         fmi2SetReal(c, vr, n, value);
         if (fmi2DoStep(c, t, h, fmi2True) > fmi2Warning) failures++;
     }

@@ -7,7 +7,8 @@
  * so the pose solves r_i(pose) = |L_i(pose)| - c (psi_i(pose) - psi_i,home) - l_i,home - q_i = 0
  * with c = hand Da / (2 pi). Newton-Raphson with the analytic Jacobian
  * J = d|L|/dpose - c dpsi/dpose (common/platform.c), warm-started from the previous
- * pose (or from neutral while the input solver.cold_start is true). Pose rates solve
+ * pose extrapolated with the last pose rates over the step (or from neutral while the
+ * input solver.cold_start is true). Pose rates solve
  * J dpose/dt = dq/dt.
  */
 #include "fmi_common.h"
@@ -31,7 +32,7 @@ static void write_pose(ModelInstance *comp, const double pose[6], const double r
     M(rate_roll) = rate[3]; M(rate_pitch) = rate[4]; M(rate_yaw) = rate[5];
 }
 
-static Status solve(ModelInstance *comp, const Platform *pl) {
+static Status solve(ModelInstance *comp, const Platform *pl, double h) {
     const double c = M(screw_hand) * M(screw_lead) / TWO_PI;
     const double neutral[6] = {0};
     Leg home[N_LEGS], legs[N_LEGS];
@@ -41,8 +42,12 @@ static Status solve(ModelInstance *comp, const Platform *pl) {
     read_pose(comp, start);
     if (M(cold_start))
         memset(pose, 0, sizeof(pose));
-    else
-        memcpy(pose, start, sizeof(pose));
+    else {
+        /* extrapolate with the last pose rates: over a communication step the guess is
+         * then second-order close and one Newton iteration usually suffices */
+        const double rate[6] = {M(rate_x), M(rate_y), M(rate_z), M(rate_roll), M(rate_pitch), M(rate_yaw)};
+        for (int k = 0; k < 6; k++) pose[k] = start[k] + rate[k] * h;
+    }
     int it = 0, bad = 0;
     double worst_r = INFINITY;
     for (;;) {
@@ -130,13 +135,12 @@ Status model_initialize(ModelInstance *comp) {
         status = log_status(comp, STATUS_ERROR, "parameter solver.max_iterations = %d must be >= 1",
                             M(max_iterations));
     if (status > STATUS_WARNING) return status;
-    return solve(comp, &p);
+    return solve(comp, &p, 0.0);
 }
 
 Status model_do_step(ModelInstance *comp, double t, double h) {
     (void)t;
-    (void)h;
     Platform p;
     geometry_platform(comp, &p);
-    return solve(comp, &p);
+    return solve(comp, &p, h);
 }
