@@ -261,17 +261,43 @@ def _progress(total: float, quiet: bool):
                 bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
 
 
-# ---- reproduce --------------------------------------------------------------------------
-@subcommand("reproduce", help="the paper's closed-loop study (not wired yet)",
+# ---- tune -------------------------------------------------------------------------------
+@subcommand("tune", help="design servo gains for a SPEC on the linear loop, verify them in "
+                         "the co-simulation",
+            arguments=[
+                arg("system", help="system folder with SystemStructure.ssd, an .ssd or an .ssp"),
+                arg("--spec", required=True, metavar="SPEC",
+                    help="TOML: goals, test signals, search bounds (see systems/*/tune.toml)"),
+                arg("--output", "-o", type=Path, metavar="DIR",
+                    help="report folder (default: results/tuning/<system>)"),
+                arg("--quiet", "-q", action="store_true", help="no progress lines"),
+            ],
             examples="""
-                stewartsim reproduce""")
+                stewartsim tune systems/emps --spec systems/emps/tune.toml
+                stewartsim tune systems/tank_simulator --spec systems/tank_simulator/tune.toml
+                stewartsim run systems/emps --parameters results/tuning/emps/emps_tuned.ssv""")
+def _tune(args) -> int:
+    """Tune the gains of a system's MotionController / ActuatorServo loop (stewartsim.tune).
+
+    Writes plots, report.md (predicted against co-simulated metrics), the tuned gains as
+    an .ssv for `stewartsim run --parameters` and tuning.json. Exit status 3: the SPEC
+    is infeasible within the bounds (the goal that cannot be met is named; no gains
+    are written); 1: a run failed or the co-simulation contradicts the model.
+    """
+    from . import tune
+    return tune.main(args.system, args.spec, args.output, quiet=args.quiet)
+
+
+# ---- reproduce --------------------------------------------------------------------------
+@subcommand("reproduce", help="the Tank Simulator study of paper 000 into results/tank_simulator/",
+            passthrough=True, examples="""
+                stewartsim reproduce                       # full study (about a minute)
+                stewartsim reproduce --quick --output /tmp/r
+                stewartsim reproduce --help""")
 def _reproduce(args) -> int:
     """Run the Tank Simulator study of paper 000 and write results/tank_simulator/."""
-    print("stewartsim reproduce: not wired yet. The master, systems/tank_simulator and "
-          "`stewartsim run` are in place; the study (yaw, roll and pitch sines with and "
-          "without coupling compensation, the report and plots) comes next.",
-          file=sys.stderr)
-    return 1
+    from . import reproduce
+    return reproduce.main(list(getattr(args, "rest", None) or []))
 
 
 if __name__ == "__main__":

@@ -32,7 +32,8 @@ Schema of variables.toml::
     max = 2.0                           # optional
     description = "..."
 
-Value reference 0 is reserved for ``time`` (causality independent).
+Value reference 0 is reserved for ``time`` (the independent variable of the FMI 3.0
+model description; FMI 2.0 leaves it implicit).
 """
 
 from __future__ import annotations
@@ -325,12 +326,11 @@ def model_description_xml(comp: Component, fmi_version: int, token: str,
         lines.append("  </LogCategories>")
         lines.append(f'  <DefaultExperiment startTime="0" stepSize="0.001"/>')
         lines.append("  <ModelVariables>")
+        # no explicit time variable in FMI 2: it is optional there, and the FMI Library
+        # (inside libcosim) rejects an independent variable without a start value
         index = {}
-        lines.append('    <ScalarVariable name="time" valueReference="0" causality="independent" '
-                     'variability="continuous" description="Simulation time"><Real unit="s"/></ScalarVariable>')
-        index[0] = 1
         for k, v in enumerate(sorted(comp.variables, key=lambda v: v.vr)):
-            index[v.vr] = k + 2
+            index[v.vr] = k + 1
             attrs = [f'name="{v.name}"', f'valueReference="{v.vr}"', f'causality="{v.causality}"',
                      f'variability="{v.variability}"']
             if v.initial:

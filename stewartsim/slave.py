@@ -13,9 +13,9 @@ Call order (stated once, checked by fmpy and by the FMU's own state machine)::
     slave = Slave.load("ActuatorServo", fmi_version=2, instance_name="servo")
     slave.set_parameters({"servo.wn": 60.0})   # before initialize
     slave.initialize(start_time=0.0)            # enter + exit initialisation mode
-    slave.set({"command[1]": 0.1})
+    slave.set({"command[1].position": 0.1})
     slave.step(0.0, 0.001)                      # raises SlaveError on error or discard
-    slave.get(["position[1]"])
+    slave.get(["actuator[1].position"])
     slave.close()                               # terminate + free
 
 Example

@@ -1,5 +1,5 @@
 """The command line (stewartsim.cli): help, run with its options, exit statuses for bad
-input and failed runs, the build pass-through, the reproduce placeholder, and the
+input and failed runs, the build and reproduce pass-through, and the
 subcommand registry."""
 
 import subprocess
@@ -109,9 +109,12 @@ def test_a_failed_run_exits_1_and_keeps_what_was_recorded(tmp_path, capsys):
     assert "forward kinematics did not converge" in meta["error"]
 
 
-def test_reproduce_says_it_is_not_wired_yet(capsys):
-    assert cli.main(["reproduce"]) == 1
-    assert "not wired yet" in capsys.readouterr().err
+def test_reproduce_hands_its_arguments_to_the_job(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["reproduce", "--help"])
+    assert exit_.value.code == 0
+    out = capsys.readouterr().out
+    assert "--quick" in out and "--output" in out
 
 
 def test_build_hands_its_arguments_to_fmubuild(capsys):
@@ -138,6 +141,6 @@ def test_no_progress_bar_when_stderr_is_not_a_terminal():
 
 
 def test_console_entry_point_runs():
-    res = subprocess.run([sys.executable, "-m", "stewartsim.cli", "reproduce"],
-                         capture_output=True, text=True, timeout=60)
-    assert res.returncode == 1 and "not wired yet" in res.stderr
+    res = subprocess.run([sys.executable, "-m", "stewartsim.cli", "run", "systems/nowhere"],
+                         capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert res.returncode == 2 and "nowhere" in res.stderr
