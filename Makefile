@@ -26,7 +26,8 @@ test-slow: fmus
 	$(BIN)/python -m pytest -q -m slow
 
 bench: fmus
-	$(BIN)/python -m stewartsim.bench
+	$(BIN)/python benchmarks/bench_kinematics.py
+	$(BIN)/python -m stewartsim.bench systems/tank_simulator
 
 clean:
 	rm -rf build fmus
