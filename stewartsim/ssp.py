@@ -64,6 +64,8 @@ from pathlib import Path
 from typing import Any, Mapping
 from xml.sax.saxutils import quoteattr
 
+from .observer import atomic_path
+
 __all__ = ["NS", "SystemFileError", "Connector", "ParameterValue", "Component", "Connection",
            "System", "load_system", "read_ssv", "parse_parameter_value", "pack_ssp",
            "ssd_text", "write_ssd", "write_ssv"]
@@ -486,18 +488,11 @@ def pack_ssp(system: str | Path, target: str | Path) -> Path:
         text = text.replace(f'source="{comp.source}"', f'source="{arc}"')
     for ssv in re.findall(r'<ssd:ParameterBinding[^>]*source="([^"]+)"', text):
         files.setdefault(ssv, (sys_.path.parent / ssv).resolve())
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
+    with atomic_path(target) as tmp:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr("SystemStructure.ssd", text)
             for arc, src in files.items():
                 z.write(src, arc)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return target
 
 
@@ -579,15 +574,8 @@ def ssd_text(system: System, folder: str | Path) -> str:
 
 
 def _atomic_text(path: Path, text: str) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
     return path
 
 
