@@ -7,7 +7,7 @@ project(stewartsim C)
 
 set(FMI_HEADERS "" CACHE PATH "Folder with fmi2Functions.h and fmi3Functions.h (fmpy's c-code)")
 set(GEN_DIR "${CMAKE_BINARY_DIR}/gen" CACHE PATH "Generated model_variables.h, one folder per component")
-set(COMPONENTS "" CACHE STRING "Components to build (folders of components/)")
+set(COMPONENTS "" CACHE STRING "Components to build (folders of components/, or Variant:Base for a variant)")
 
 if(NOT EXISTS "${FMI_HEADERS}/fmi3Functions.h")
     message(FATAL_ERROR "FMI_HEADERS=${FMI_HEADERS} does not hold fmi3Functions.h; "
@@ -16,11 +16,15 @@ endif()
 
 set(COMMON ${CMAKE_SOURCE_DIR}/components/common)
 
-foreach(name IN LISTS COMPONENTS)
+foreach(entry IN LISTS COMPONENTS)
+    # "Name", or "Variant:Base": a variant compiles its base component's model.c
+    string(REPLACE ":" ";" parts "${entry}")
+    list(GET parts 0 name)
+    list(GET parts -1 base)
     foreach(version 2 3)
         set(target ${name}_fmi${version})
         add_library(${target} SHARED
-            ${CMAKE_SOURCE_DIR}/components/${name}/model.c
+            ${CMAKE_SOURCE_DIR}/components/${base}/model.c
             ${COMMON}/fmi_common.c
             ${COMMON}/fmi${version}_api.c
             ${COMMON}/platform.c ${COMMON}/rsps.c)
@@ -48,3 +52,11 @@ target_include_directories(fmu_bench PRIVATE ${FMI_HEADERS})
 target_compile_options(fmu_bench PRIVATE -Wall -Wextra -Werror -O2)
 target_link_libraries(fmu_bench PRIVATE ${CMAKE_DL_LIBS} m)
 set_target_properties(fmu_bench PROPERTIES C_STANDARD 99)
+
+# The master's native kernel: runs a compiled schedule for many steps per call (stewartsim/kernel.py)
+if(EXISTS ${CMAKE_SOURCE_DIR}/stewartsim/kernel.c)
+    add_library(stewartsim_kernel SHARED ${CMAKE_SOURCE_DIR}/stewartsim/kernel.c)
+    target_include_directories(stewartsim_kernel PRIVATE ${FMI_HEADERS})
+    target_compile_options(stewartsim_kernel PRIVATE -Wall -Wextra -Werror -O2)
+    set_target_properties(stewartsim_kernel PROPERTIES C_STANDARD 99 C_VISIBILITY_PRESET hidden)
+endif()

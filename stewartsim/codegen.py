@@ -32,6 +32,20 @@ Schema of variables.toml::
     max = 2.0                           # optional
     description = "..."
 
+    [[variant]]                         # optional, any number: another FMU of the same model.c
+    name = "RotaryMotionController"     # its model identifier (unique among all components)
+    description = "..."                 # optional: default the model's description
+    units = { "m" = "rad", "m/s" = "rad/s", "N" = "N.m" }  # unit substitution (both sides in UNITS)
+
+A variant is the model with other units: the same variables, value references, start
+values, bounds and descriptions, each unit looked up once in ``units`` (a unit not in it
+stays; the substitution does not chain, so {"m" = "rad"} leaves "rad/s" as it is). A
+variable whose unit is substituted takes the new unit's first display unit (see UNITS), or
+none. ``load_component(folder, variant="RotaryMotionController")`` loads it; the numbers
+are the C code's, so the substitution must describe what the values mean when the model
+is used that way (a leg controller driving rail angles in rad). The build compiles the
+folder's model.c into one more FMU per variant (:mod:`stewartsim.fmubuild`).
+
 Value reference 0 is reserved for ``time`` (the independent variable of the FMI 3.0
 model description; FMI 2.0 leaves it implicit).
 """
@@ -46,8 +60,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-__all__ = ["UNITS", "Variable", "Component", "load_component", "generate_header",
-           "model_description_xml", "build_description_xml", "instantiation_token"]
+__all__ = ["UNITS", "Variable", "Variant", "Component", "load_component", "variants",
+           "generate_header", "model_description_xml", "build_description_xml",
+           "instantiation_token"]
 
 #: unit name -> (SI base exponents, display units {name: factor}); display = factor * value
 UNITS = {
@@ -66,6 +81,13 @@ UNITS = {
     "V": ({"kg": 1, "m": 2, "s": -3, "A": -1}, {}),
     "N/V": ({"m": -1, "s": 1, "A": 1}, {}),
     "V.s/m": ({"kg": 1, "m": 1, "s": -2, "A": -1}, {}),
+    # rotary counterparts (the variants of a linear axis used on an angle)
+    "1/rad": ({"rad": -1}, {"1/deg": math.pi / 180.0}),
+    "N.m": ({"kg": 1, "m": 2, "s": -2}, {}),
+    "kg.m2": ({"kg": 1, "m": 2}, {}),
+    "N.m.s/rad": ({"kg": 1, "m": 2, "s": -1, "rad": -1}, {"N.m.s/deg": math.pi / 180.0}),
+    "N.m/V": ({"s": 1, "A": 1}, {}),
+    "V.s/rad": ({"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1}, {"V.s/deg": math.pi / 180.0}),
 }
 
 _TYPES = {"Float64": ("double", "Real", "Float64"),
@@ -109,14 +131,30 @@ class Variable:
 
 
 @dataclass
+class Variant:
+    """A ``[[variant]]`` table: another FMU of the same model, with other units."""
+
+    name: str
+    description: str
+    units: dict[str, str]
+
+
+@dataclass
 class Component:
-    """A component as described by its variables.toml."""
+    """A component as described by its variables.toml.
+
+    ``base`` is the model name of the folder's ``[model]`` when this is one of its
+    variants (then ``name`` is the variant's), else None; ``variants`` are the folder's
+    ``[[variant]]`` tables either way.
+    """
 
     name: str
     description: str
     folder: Path
     variables: list[Variable] = field(default_factory=list)
     source_text: str = ""
+    base: str | None = None
+    variants: list[Variant] = field(default_factory=list)
 
     def by_name(self, name: str) -> Variable:
         for v in self.variables:
@@ -129,15 +167,68 @@ def _fail(path: Path, where: str, message: str):
     raise ValueError(f"{path}: {where}: {message}")
 
 
-def load_component(folder: str | Path) -> Component:
-    """Read and check ``folder/variables.toml``.
+_VARIANT_KEYS = {"name", "description", "units"}
+
+
+def _variants(path: Path, data: dict) -> list[Variant]:
+    """The checked ``[[variant]]`` tables of one parsed variables.toml."""
+    model_name = data["model"]["name"]
+    out, seen = [], {model_name}
+    for k, entry in enumerate(data.get("variant", [])):
+        where = f"[[variant]] #{k + 1} ({entry.get('name', '?')})"
+        for key in ("name", "units"):
+            if key not in entry:
+                _fail(path, where, f"missing key {key!r}")
+        extra = sorted(set(entry) - _VARIANT_KEYS)
+        if extra:
+            _fail(path, where, f"unknown key(s) {extra}; a variant has {sorted(_VARIANT_KEYS)}")
+        name = entry["name"]
+        if not (isinstance(name, str) and name.isidentifier()):
+            _fail(path, where, f"name {name!r} is not a C identifier (it is the model identifier)")
+        if name in seen:
+            _fail(path, where, f"name {name!r} is already used by the model or another variant")
+        seen.add(name)
+        units = entry["units"]
+        if not isinstance(units, dict) or not units:
+            _fail(path, where, "units must be a table of unit substitutions, base unit = variant unit")
+        for old, new in units.items():
+            for u in (old, new):
+                if u not in UNITS:
+                    _fail(path, where, f"variant {name!r}: unit {u!r} in its substitution "
+                                       f"{{{old!r} = {new!r}}} is not one of {sorted(UNITS)}")
+        out.append(Variant(name=name, description=entry.get("description", data["model"].get(
+            "description", "")), units=dict(units)))
+    return out
+
+
+def variants(folder: str | Path) -> list[Variant]:
+    """The ``[[variant]]`` tables of ``folder/variables.toml``, checked, without loading the variables."""
+    path = Path(folder) / "variables.toml"
+    data = tomllib.loads(path.read_text())
+    if "model" not in data:
+        _fail(path, "[model]", "missing table")
+    return _variants(path, data)
+
+
+def load_component(folder: str | Path, variant: str | None = None) -> Component:
+    """Read and check ``folder/variables.toml``; with ``variant``, as that ``[[variant]]``.
+
+    Parameters
+    ----------
+    folder : str or Path
+        The component folder.
+    variant : str, optional
+        Name of one of its ``[[variant]]`` tables: the component takes the variant's name
+        and description and has its units substituted (see the module docstring).
 
     Raises
     ------
     ValueError
         Naming the file and the variable for every inconsistency: an unknown type,
         causality or unit, a duplicate name or value reference, a start value of the
-        wrong size, a start outside [min, max].
+        wrong size, a start outside [min, max]; naming the variant for a variant table
+        without a name or units, with an unknown key, or with a unit in its substitution
+        that is not in UNITS; an unknown ``variant``.
     """
     folder = Path(folder)
     path = folder / "variables.toml"
@@ -146,6 +237,15 @@ def load_component(folder: str | Path) -> Component:
     model = data.get("model") or _fail(path, "[model]", "missing table")
     comp = Component(name=model["name"], description=model.get("description", ""),
                      folder=folder, source_text=text)
+    comp.variants = _variants(path, data)
+    substitution = {}
+    if variant is not None:
+        chosen = next((v for v in comp.variants if v.name == variant), None)
+        if chosen is None:
+            _fail(path, "[[variant]]", f"no variant {variant!r}; the file has "
+                                       f"{[v.name for v in comp.variants]}")
+        comp.base, comp.name, comp.description = comp.name, chosen.name, chosen.description
+        substitution = chosen.units
     entries = []
     for inc in model.get("include", []):
         inc_path = (folder / inc).resolve()
@@ -200,6 +300,9 @@ def load_component(folder: str | Path) -> Component:
             display = next(iter(UNITS[unit][1]))
         if display is not None and (unit is None or display not in UNITS[unit][1]):
             _fail(path, where, f"display unit {display!r} is not defined for unit {unit!r}")
+        if unit in substitution:  # a variant: the new unit with its own display unit
+            unit = substitution[unit]
+            display = next(iter(UNITS[unit][1]), None)
         for i in range(count):
             name = entry["name"].replace("{i}", str(i + 1))
             vr = int(entry["vr"]) + i
@@ -225,8 +328,12 @@ def load_component(folder: str | Path) -> Component:
 
 
 def instantiation_token(comp: Component, extra: bytes = b"") -> str:
-    """A GUID derived from the variables and the model source, so any change makes a new one."""
-    digest = hashlib.md5(comp.source_text.encode() + extra).digest()
+    """A GUID derived from the variables and the model source, so any change makes a new one.
+
+    A variant's includes its name, so it differs from its base's and from every other variant's.
+    """
+    variant = f"\n[variant {comp.name}]\n".encode() if comp.base else b""
+    digest = hashlib.md5(comp.source_text.encode() + variant + extra).digest()
     return "{" + str(uuid.UUID(bytes=digest)) + "}"
 
 
@@ -257,7 +364,8 @@ def generate_header(comp: Component, token: str) -> str:
              f'offsetof(ModelData, {v.c_lvalue}), "{v.name}"}},'
              for v in sorted(comp.variables, key=lambda v: v.vr)]
     return "\n".join([
-        f"/* Generated from components/{comp.name}/variables.toml by stewartsim.codegen: do not edit. */",
+        f"/* Generated from components/{comp.base or comp.name}/variables.toml"
+        + (f" (variant {comp.name})" if comp.base else "") + " by stewartsim.codegen: do not edit. */",
         f"#ifndef MODEL_VARIABLES_H", "#define MODEL_VARIABLES_H",
         "#include <stdbool.h>", "#include <stddef.h>", "#include <math.h>", "",
         f'#define MODEL_IDENTIFIER "{comp.name}"',

@@ -5,6 +5,11 @@ variables.toml (:mod:`stewartsim.codegen`), compile with CMake against the FMI h
 that the installed fmpy ships, and zip binaries, model description and sources
 (with a buildDescription.xml, so ``fmpy compile`` can rebuild the binary elsewhere).
 
+A component's ``[[variant]]`` tables (see :mod:`stewartsim.codegen`) are components of
+their own here: each is generated with its substituted units, compiled from its base
+folder's model.c (CMake gets ``COMPONENTS`` entries ``Variant:Base``) and packed like any
+FMU, with the base folder's README.
+
 Run as ``stewartsim build`` or ``python -m stewartsim.fmubuild``.
 """
 
@@ -20,7 +25,8 @@ from pathlib import Path
 
 from . import codegen
 
-__all__ = ["ROOT", "fmi_headers", "component_names", "build", "fmu_path", "main"]
+__all__ = ["ROOT", "fmi_headers", "component_names", "variant_bases", "component_source", "build",
+           "fmu_path", "main"]
 
 #: the checkout this package lives in (components/, CMakeLists.txt, fmus/)
 ROOT = Path(__file__).resolve().parent.parent
@@ -37,9 +43,48 @@ def fmi_headers() -> Path:
     return path
 
 
-def component_names(root: Path = ROOT) -> list[str]:
-    """Folders of components/ that hold a variables.toml, sorted."""
+def _folders(root: Path) -> list[str]:
     return sorted(p.parent.name for p in (root / "components").glob("*/variables.toml"))
+
+
+def variant_bases(root: Path = ROOT) -> dict[str, str]:
+    """Variant name -> the folder of components/ whose variables.toml declares it.
+
+    Raises
+    ------
+    ValueError
+        When a variant's name is that of a component folder or of another folder's variant.
+    """
+    folders = _folders(root)
+    bases: dict[str, str] = {}
+    for folder in folders:
+        for v in codegen.variants(root / "components" / folder):
+            clash = "a component folder" if v.name in folders else (
+                f"a variant of {bases[v.name]}" if v.name in bases else None)
+            if clash:
+                raise ValueError(f"components/{folder}/variables.toml: variant {v.name!r} "
+                                 f"has the name of {clash}")
+            bases[v.name] = folder
+    return bases
+
+
+def component_names(root: Path = ROOT) -> list[str]:
+    """Folders of components/ that hold a variables.toml, and their variants; sorted."""
+    return sorted(_folders(root) + list(variant_bases(root)))
+
+
+def component_source(name: str, root: Path = ROOT) -> tuple[Path, str | None]:
+    """The folder of component ``name`` and the variant it is (None for the folder's model).
+
+    ``codegen.load_component(*component_source(name))`` loads any name of
+    :func:`component_names`.
+    """
+    bases = variant_bases(root)
+    if name in bases:
+        return root / "components" / bases[name], name
+    if name not in _folders(root):
+        raise ValueError(f"unknown component {name!r}; components/ has {component_names(root)}")
+    return root / "components" / name, None
 
 
 def fmu_path(name: str, fmi_version: int = 2, root: Path = ROOT) -> Path:
@@ -47,9 +92,9 @@ def fmu_path(name: str, fmi_version: int = 2, root: Path = ROOT) -> Path:
     return root / "fmus" / f"fmi{fmi_version}" / f"{name}.fmu"
 
 
-def _sources(root: Path, name: str) -> dict[str, Path]:
+def _sources(root: Path, folder: Path) -> dict[str, Path]:
     common = root / "components" / "common"
-    files = {"model.c": root / "components" / name / "model.c"}
+    files = {"model.c": folder / "model.c"}
     for p in sorted(common.glob("*.[ch]")):
         files[p.name] = p
     return files
@@ -70,16 +115,20 @@ def build(names: list[str] | None = None, root: Path = ROOT, build_dir: Path | N
     jobs : int, optional
         Parallel compile jobs (default: number of cores).
     """
-    names = names or component_names(root)
-    unknown = sorted(set(names) - set(component_names(root)))
+    all_names = component_names(root)
+    names = names or all_names
+    unknown = sorted(set(names) - set(all_names))
     if unknown:
-        raise ValueError(f"unknown component(s) {unknown}; components/ has {component_names(root)}")
+        raise ValueError(f"unknown component(s) {unknown}; components/ has {all_names}")
     build_dir = Path(build_dir or root / "build")
     gen_dir = build_dir / "gen"
-    comps = {}
+    comps, entries = {}, []
     for name in names:
-        comp = codegen.load_component(root / "components" / name)
-        sources = _sources(root, name)
+        folder, variant = component_source(name, root)
+        comp = codegen.load_component(folder, variant)
+        # CMake: "Name", or "Variant:Base" for a variant compiled from its base's model.c
+        entries.append(name if variant is None else f"{name}:{folder.name}")
+        sources = _sources(root, folder)
         extra = b"".join(p.read_bytes() for p in sources.values())
         token = codegen.instantiation_token(comp, extra)
         (gen_dir / name).mkdir(parents=True, exist_ok=True)
@@ -87,18 +136,18 @@ def build(names: list[str] | None = None, root: Path = ROOT, build_dir: Path | N
         target = gen_dir / name / "model_variables.h"
         if not target.exists() or target.read_text() != header:
             target.write_text(header)
-        comps[name] = (comp, token, sources)
+        comps[name] = (comp, token, sources, folder)
 
     out = None if not quiet else subprocess.DEVNULL
     subprocess.run(["cmake", "-S", str(root), "-B", str(build_dir),
                     f"-DFMI_HEADERS={fmi_headers()}", f"-DGEN_DIR={gen_dir}",
-                    f"-DCOMPONENTS={';'.join(names)}", "-DCMAKE_BUILD_TYPE=Release"],
+                    f"-DCOMPONENTS={';'.join(entries)}", "-DCMAKE_BUILD_TYPE=Release"],
                    check=True, stdout=out)
     subprocess.run(["cmake", "--build", str(build_dir), "-j", str(jobs or os.cpu_count() or 2)],
                    check=True, stdout=out)
 
     written = []
-    for name, (comp, token, sources) in comps.items():
+    for name, (comp, token, sources, folder) in comps.items():
         for version in (2, 3):
             src_names = sorted(s for s in sources if not s.startswith(f"fmi{5 - version}_api"))
             md = codegen.model_description_xml(comp, version, token, src_names)
@@ -114,7 +163,7 @@ def build(names: list[str] | None = None, root: Path = ROOT, build_dir: Path | N
                     z.write(sources[s], f"sources/{s}")
                 z.write(gen_dir / name / "model_variables.h", "sources/model_variables.h")
                 z.writestr("sources/buildDescription.xml", bd)
-                readme = root / "components" / name / "README.md"
+                readme = folder / "README.md"
                 if readme.exists():
                     z.write(readme, "documentation/README.md")
             os.replace(tmp, path)

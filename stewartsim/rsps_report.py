@@ -13,19 +13,13 @@
 #
 # SI (m, rad, s) everywhere inside; millimetres and degrees only in the report and the plots.
 #
-# The links the master cannot make.  The hinge drives use MotionController and
-# ActuatorServo, whose variables are declared in m, on rail angles in rad.  The master
-# refuses a connection between different units (stewartsim.validation), so the 18
-# connections of the hinge drives that join rad and m (IK hinge angles -> hinge
-# controller, hinge servo -> FK hinge angles and rates) cannot run as connections.  They
-# stay in the .ssd, because they are the system; :func:`bridged_connections` finds them by
-# their units, the job takes them out of the system it runs and makes them itself with a
-# :class:`LinkBridge` after every communication step, i.e. one step late (a Jacobi link).
-# The hinges thus lag the legs by two steps, which turns the whole platform by 2 h dvarphi/dt
-# about Z (a pure yaw lag, 0.08 deg at the peak rate) and cancels in the hinge-error
-# comparisons, which difference two runs of the same system.  Start values: the bridged
-# inputs start at what their sources give at the start (:func:`run_closed_loop` starts
-# again with those when the system's start values are off), so the run starts at rest.
+# The hinge drives.  They carry rail angles in rad, so the system uses RotaryMotionController
+# and RotaryActuatorServo for them: MotionController's and ActuatorServo's model.c built once
+# more with their variables in rad, rad/s, N.m, ... (a [[variant]] of their variables.toml,
+# stewartsim.codegen).  Every connection of the system joins equal units, so the master runs
+# it as it stands (``stewartsim run systems/rsps_simulator`` too), the hinges in the same
+# data-flow order as the legs, and the master's initialisation starts the hinge controller
+# at the IK's hinge angles, at rest.
 #
 # How the hinge-angle error enters.  As the hinge servo's static position offset
 # ``servo_hinges.offset[i].position``: the drive holds its command + offset while the
@@ -50,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from stewartsim.execution import Execution
-from stewartsim.observer import Observer, Recorder, write_results
+from stewartsim.observer import Recorder, write_results
 from stewartsim.rsps import (
     RSPSGeometry,
     error_sensitivity,
@@ -71,7 +65,7 @@ from stewartsim.rsps_figures import (
     run_hinge_error,
     write_figures,
 )
-from stewartsim.ssp import Connection, System, load_system
+from stewartsim.ssp import load_system
 from stewartsim.validation import model_info
 
 __all__ = [
@@ -86,8 +80,6 @@ __all__ = [
     "HingeErrorComparison",
     "ClosedLoopSection",
     "ReportResult",
-    "LinkBridge",
-    "bridged_connections",
     "snapshot_fmus",
     "geometry_of",
     "run_closed_loop",
@@ -266,7 +258,7 @@ class ClosedLoopRun:
     leg_lengths : ndarray, shape (n, 6), m
         The lengths the FK solved with (its inputs).
     hinge_angles : ndarray, shape (n, 6), rad
-        The rail angles the FK solved with (its inputs, one step late: see the module comment).
+        The rail angles the FK solved with (its inputs).
     leg_positions : ndarray, shape (n, 6), m
         ``leg_lengths`` minus the neutral leg length.
     converged, in_stroke : ndarray of bool, shape (n,)
@@ -281,8 +273,6 @@ class ClosedLoopRun:
         Wall time of the run.
     metadata : dict
         ``Execution.metadata()``: system, parameters, FMU checksums.
-    bridged : list of str
-        The connections made by the job, ``a.x -> b.y``.
     """
 
     t: np.ndarray
@@ -300,7 +290,6 @@ class ClosedLoopRun:
     hinge: int
     elapsed: float
     metadata: dict = field(repr=False)
-    bridged: list = field(repr=False)
 
     @property
     def tracking_error(self) -> np.ndarray:
@@ -426,91 +415,6 @@ def geometry_of(system: Execution | dict) -> RSPSGeometry:
     )
 
 
-# --------------------------------------------------------------------------- the links the master cannot make
-
-
-def bridged_connections(system: System) -> list[Connection]:
-    """Connections of ``system`` whose two ends the FMUs declare in different units.
-
-    Parameters
-    ----------
-    system : System
-
-    Returns
-    -------
-    list of Connection
-        In the order of the system file.
-    """
-    infos = {name: model_info(comp.fmu) for name, comp in system.components.items()}
-
-    def unit(element: str, connector: str):
-        return infos[element].variables[connector].unit
-
-    return [c for c in system.connections
-            if unit(c.start_element, c.start_connector) != unit(c.end_element, c.end_connector)]
-
-
-class LinkBridge(Observer):
-    """Makes connections the master refuses, after every communication step (one step late).
-
-    Call order: ``execution.add_observer(LinkBridge(connections))`` before setup (after a
-    Recorder that should see the inputs used in each step); ``bind`` at setup binds, per
-    pair of components, one get port and one set port sharing a buffer (and a get port
-    of the inputs); ``observe(0)`` after initialisation first reads the inputs as the
-    initialisation left them into ``start_inputs`` and the sources into ``start_sources``;
-    then, and after every step, it copies the sources' outputs to the inputs, which the
-    targets use in the next step.
-
-    Parameters
-    ----------
-    connections : list of Connection
-        Float64 outputs to Float64 inputs.
-
-    Attributes
-    ----------
-    start_inputs, start_sources : dict of str to float
-        ``component.input`` -> its value at the start, and its source's value then.
-    """
-
-    def __init__(self, connections: list[Connection]):
-        self.connections = list(connections)
-        self._pairs: list[tuple] = []
-        self.start_inputs: dict[str, float] = {}
-        self.start_sources: dict[str, float] = {}
-
-    def bind(self, execution) -> None:
-        groups: dict[tuple[str, str], list[Connection]] = {}
-        for c in self.connections:
-            groups.setdefault((c.start_element, c.end_element), []).append(c)
-        self._execution = execution
-        self._pairs = []
-        for (source, target), conns in groups.items():
-            get = execution.slaves[source].port([c.start_connector for c in conns], "get")
-            put = execution.slaves[target].port([c.end_connector for c in conns], "set", values=get.values)
-            now = execution.slaves[target].port([c.end_connector for c in conns], "get")
-            self._pairs.append((source, target, get, put, now, [c.end for c in conns]))
-
-    def _call(self, name: str, port, what: str) -> None:
-        status = port()
-        if status > 1:
-            raise self._execution.slaves[name].error(f"{what} {port.names} (bridge)", status, self._execution.time)
-
-    def observe(self, tick: int) -> None:
-        for source, target, get, put, now, ends in self._pairs:
-            if tick == 0:
-                self._call(target, now, "get")
-                self.start_inputs.update(zip(ends, map(float, now.values)))
-            self._call(source, get, "get")
-            if tick == 0:
-                self.start_sources.update(zip(ends, map(float, get.values)))
-            self._call(target, put, "set")
-
-    def start_mismatch(self) -> float:
-        """Largest |input - source| / max(1, |source|) at the start (after ``observe(0)``)."""
-        return max((abs(self.start_inputs[k] - v) / max(1.0, abs(v)) for k, v in self.start_sources.items()),
-                   default=0.0)
-
-
 def snapshot_fmus(system_path, folder) -> dict[Path, Path]:
     """Copy the FMUs a system uses into ``folder``, so that every run of a job uses the same files.
 
@@ -612,31 +516,15 @@ def run_closed_loop(
             if "controller.period" in model_info(comp.fmu).variables:
                 overrides[f"{name}.controller.period"] = float(step_size)
     system.override(overrides, origin="rsps_report")
-    bridged = bridged_connections(system)
-    system.connections = [c for c in system.connections if c not in bridged]
 
-    # The bridged inputs must start at what their sources give at the start, or the hinge
-    # drives start with a jump. Their start values are the system's at first; when the
-    # bridge finds them off after the initialisation, they are set to the sources' values
-    # and the run starts again (a chain of k bridged links needs at most k + 1 starts).
-    for _ in range(len(bridged) + 1):
-        start = time.perf_counter()
-        ex = Execution(system, step_size=step_size)
-        try:
-            rec = ex.add_observer(Recorder(list(_RECORDED), interval=record_interval))
-            bridge = ex.add_observer(LinkBridge(bridged))  # after the recorder: rows hold the inputs each step used
-            ex.initialize()
-            if bridge.start_mismatch() > 1e-12:
-                system.override(bridge.start_sources, origin="rsps_report: start values of the bridged inputs")
-                continue
-            ex.run(stop_time)
-            meta = ex.metadata()
-            break
-        finally:
-            ex.close()
-    else:
-        raise RuntimeError(f"the start values of the bridged inputs {[c.end for c in bridged]} still change after "
-                           f"{len(bridged) + 1} initialisations")
+    start = time.perf_counter()
+    ex = Execution(system, step_size=step_size)
+    try:
+        rec = ex.add_observer(Recorder(list(_RECORDED), interval=record_interval))
+        ex.run(stop_time)
+        meta = ex.metadata()
+    finally:
+        ex.close()
     elapsed = time.perf_counter() - start
     if scratch is not None:
         write_results(Path(scratch) / f"{label}.csv", rec, meta)
@@ -662,7 +550,6 @@ def run_closed_loop(
         hinge=hinge,
         elapsed=elapsed,
         metadata=meta,
-        bridged=[str(c) for c in bridged],
     )
 
 
@@ -1088,9 +975,9 @@ def _report(result: ReportResult) -> str:
     pc = {k: n.metadata["components"][k]["parameters_effective"] for k in n.metadata["components"]}
     w(f"System `{_relative(n.metadata['system']['path'])}`, "
       f"{n.metadata['algorithm']}, base step {n.metadata['step_size'] * 1e3:g} ms, {n.t[-1]:g} s: Trajectory -> "
-      "RspsInverseKinematics -> MotionController (`ctrl_legs`, the six legs; `ctrl_hinges`, the six hinge drives) -> "
-      "ActuatorServo (`servo_legs`, `servo_hinges`, position servo, mode 0) -> RspsForwardKinematics, the servos' "
-      "positions fed back to their controllers. The legs carry their joint-to-joint length (stroke "
+      "RspsInverseKinematics -> MotionController (`ctrl_legs`, the six legs) and RotaryMotionController (`ctrl_hinges`, "
+      "the six hinge drives) -> ActuatorServo (`servo_legs`) and RotaryActuatorServo (`servo_hinges`), position servos, "
+      "mode 0 -> RspsForwardKinematics, the servos' positions fed back to their controllers. The legs carry their joint-to-joint length (stroke "
       f"{pc['servo_legs']['servo.stroke_min']:.4f}-{pc['servo_legs']['servo.stroke_max']:.4f} m, the neutral length "
       f"-+ {pc['fk']['leg.stroke_max']:.2f} m; shaper {pc['ctrl_legs']['limit.velocity']:g} m/s, "
       f"{pc['ctrl_legs']['limit.acceleration']:g} m/s2); the hinge drives carry rail angles in rad, with their limits "
@@ -1101,13 +988,12 @@ def _report(result: ReportResult) -> str:
       f"Both servos: wn = {pc['servo_legs']['servo.wn']:g} rad/s, zeta = {pc['servo_legs']['servo.zeta']:g}; "
       f"controllers sampled every {pc['ctrl_legs']['controller.period'] * 1e3:g} ms.")
     w("")
-    w(f"*The hinge-drive links.* ActuatorServo and MotionController declare their variables in m; the master refuses a "
-      f"connection between m and rad, so the job takes the {len(n.bridged)} connections that join them out of the "
-      "system and makes them after every step, one step late (`stewartsim.rsps_report.LinkBridge`): "
-      "the IK's hinge angles to `ctrl_hinges.setpoint[i]`, and `servo_hinges.actuator[i].position` and `.velocity` to "
-      "the FK's hinge angles and rates. The hinges so lag the legs by two steps, a pure yaw lag of 2 h dvarphi/dt "
-      f"(at most {2 * n.metadata['step_size'] * np.max(np.abs(n.commanded_yaw_rate)) * _DEG:.3f} deg here); "
-      "the comparisons below difference two runs of the same system, where it cancels.")
+    w("*The hinge drives.* RotaryMotionController and RotaryActuatorServo are MotionController and ActuatorServo "
+      "(the same model.c) built with their variables in rad, rad/s, rad/s2, N.m, ... instead of m, m/s, m/s2, N, ... "
+      "(a `[[variant]]` of their variables.toml), so the IK's hinge angles reach `ctrl_hinges.setpoint[i]`, and "
+      "`servo_hinges.actuator[i].position` and `.velocity` the FK's hinge angles and rates, as connections of the "
+      "system between equal units, in the same data-flow order as the legs; the hinges lag the legs by nothing "
+      "beyond their own servo and shaper.")
     w("")
     yaw = n.pose[:, 5]
     err = n.tracking_error
@@ -1118,7 +1004,6 @@ def _report(result: ReportResult) -> str:
     h = float(n.metadata["step_size"])
     lag_servo = 2 * float(p_servo["servo.zeta"]) / float(p_servo["servo.wn"]) * rate
     lag_shaper = rate ** 2 / (2 * float(p_ctrl["limit.acceleration"])) - rate * float(p_ctrl["controller.period"]) / 2
-    lag_bridge = 2 * h * rate
     revs = [(0.0, 2 * math.pi), (2 * math.pi, 4 * math.pi), (4 * math.pi, np.inf)]
     used = []
     for lo, hi in revs:
@@ -1132,9 +1017,8 @@ def _report(result: ReportResult) -> str:
     w(f"| peak commanded yaw rate [deg/s] | {rate * _DEG:.1f} |")
     w(f"| smallest yaw step between rows [deg] (negative: it went back) | {np.min(np.diff(yaw)) * _DEG:.4f} |")
     w(f"| max abs yaw tracking error [deg] | {np.max(np.abs(err[:, 5])) * _DEG:.3f} |")
-    w(f"| lag estimate at the peak rate: servo 2 zeta / wn rate, shaper rate^2 / (2 a_max) - rate Ts / 2, "
-      f"bridge 2 h rate [deg] | {lag_servo * _DEG:.3f} + {lag_shaper * _DEG:.3f} + {lag_bridge * _DEG:.3f} = "
-      f"{(lag_servo + lag_shaper + lag_bridge) * _DEG:.3f} |")
+    w(f"| lag estimate at the peak rate: servo 2 zeta / wn rate, shaper rate^2 / (2 a_max) - rate Ts / 2 [deg] | "
+      f"{lag_servo * _DEG:.3f} + {lag_shaper * _DEG:.3f} = {(lag_servo + lag_shaper) * _DEG:.3f} |")
     w(f"| one step of yaw at the peak rate, h rate [deg] | {h * rate * _DEG:.3f} |")
     w(f"| yaw tracking error at the end [deg] | {err[-1, 5] * _DEG:.4f} |")
     w(f"| max abs position tracking error X, Y, Z [mm] | " + ", ".join(f"{np.max(np.abs(err[:, k])) * _MM:.3f}" for k in range(3)) + " |")
@@ -1218,16 +1102,13 @@ def _report(result: ReportResult) -> str:
     for name, comp in n.metadata["components"].items():
         w(f"| {name} | `{comp['source']}` | `{comp['sha256']}` |")
     w("")
-    w("Parameters bound by the system (SI, the FMUs' units; every other parameter at its FMU default; the "
-      "bridged inputs' start values are set by the job to their sources' start values):")
+    w("Parameters bound by the system (SI, the FMUs' units; every other parameter at its FMU default):")
     w("")
     w("| component | parameter | value |")
     w("|---|---|---:|")
     for name, comp in n.metadata["components"].items():
         for k, v in comp["parameters"].items():
             w(f"| {name} | `{k}` | {v!r} |")
-    w("")
-    w("Bridged connections (made by the job, one step late): " + "; ".join(f"`{b}`" for b in n.bridged) + ".")
     w("")
     return "\n".join(L)
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from stewartsim.rsps import error_sensitivity
-from stewartsim.rsps_report import SYSTEM, bridged_connections, run_job
+from stewartsim.rsps_report import SYSTEM, run_job
 from stewartsim.ssp import load_system
-from stewartsim.validation import SystemValidationError, check_system
+from stewartsim.validation import check_system, model_info
 
 DEG = math.pi / 180.0
 
@@ -53,7 +53,8 @@ def test_quick_job_writes_the_report_with_plots_command_and_checksums(job):
     for name, comp in components.items():
         assert {r.metadata["components"][name]["sha256"] for r in runs} == {comp["sha256"]}
         assert f"| {name} | `{comp['source']}` | `{comp['sha256']}` |" in text
-    assert components["servo_legs"]["sha256"] == components["servo_hinges"]["sha256"]
+    assert components["ctrl_hinges"]["source"].endswith("RotaryMotionController.fmu")
+    assert components["servo_hinges"]["source"].endswith("RotaryActuatorServo.fmu")
     # the paper's numbers beside ours (paper 001, text on Fig. 6 and 7)
     assert re.search(r"\| max abs position error Y \[mm\] \| [0-9.]+ \| [0-9.]+ \| 31\.000 \|", text)
     assert re.search(r"\| max abs angle error Z \[deg\] \| [0-9.]+ \| — \| 0\.782 \|", text)
@@ -157,17 +158,18 @@ def test_closed_loop_hinge_error_matches_the_linear_model(job):
     assert np.max(np.abs(cl.deviation_run.hinge_angles[:, 0] - n.hinge_angles[:, 0])) == pytest.approx(1.0 * DEG, rel=1e-9)
 
 
-# --------------------------------------------------------------------------- the links the master refuses
+# --------------------------------------------------------------------------- the hinge drives in rad
 
 
-def test_bridged_connections_are_exactly_those_the_master_refuses():
+def test_system_runs_as_it_stands_with_the_rotary_variants_on_the_hinges():
     system = load_system(SYSTEM)
-    bridged = bridged_connections(system)
-    with pytest.raises(SystemValidationError) as info:
-        check_system(system, 1e-3)
-    refused = {p.split(":")[0].removeprefix("connection ") for p in info.value.problems}
-    assert refused == {str(c) for c in bridged}
-    assert len(bridged) == 18
-    assert {c.end_element for c in bridged} == {"ctrl_hinges", "fk"}
-    system.connections = [c for c in system.connections if c not in bridged]
-    check_system(system, 1e-3)  # the rest of the system is valid as it stands
+    check_system(system, 1e-3)  # every connection joins equal units: nothing for the job to take out
+    assert len(system.connections) == 72
+    units = {}
+    for c in system.connections:
+        if "hinge" in c.start_element or "hinge" in c.end_element:
+            a = model_info(system.components[c.start_element].fmu).variables[c.start_connector].unit
+            b = model_info(system.components[c.end_element].fmu).variables[c.end_connector].unit
+            assert a == b, str(c)
+            units[str(c)] = a
+    assert len(units) == 30 and set(units.values()) == {"rad", "rad/s"}

@@ -13,7 +13,7 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
 from stewartsim import codegen
-from stewartsim.fmubuild import ROOT, component_names, fmi_headers, fmu_path
+from stewartsim.fmubuild import ROOT, component_names, component_source, fmi_headers, fmu_path
 from stewartsim.slave import Slave, SlaveError
 
 COMPONENTS = [n for n in component_names() if fmu_path(n, 2).exists()]
@@ -57,7 +57,7 @@ def test_exports_every_function_of_its_version_and_nothing_else(name, version, t
 def test_variables_toml_is_in_step_with_the_c_code(name, version):
     """Start values read back through the value-reference table equal variables.toml, and
     every parameter written is read back from the same variable (no VR mapped twice)."""
-    comp = codegen.load_component(ROOT / "components" / name)
+    comp = codegen.load_component(*component_source(name))
     s = Slave.load(name, version)
     s.enter_initialization()
     for v in comp.variables:
@@ -76,7 +76,7 @@ def test_packed_header_is_the_one_variables_toml_generates(name):
     with zipfile.ZipFile(fmu_path(name, 2)) as z:
         packed = z.read("sources/model_variables.h").decode()
         md = z.read("modelDescription.xml").decode()
-    comp = codegen.load_component(ROOT / "components" / name)
+    comp = codegen.load_component(*component_source(name))
     token = re.search(r'guid="([^"]+)"', md).group(1)
     assert packed == codegen.generate_header(comp, token)
 
