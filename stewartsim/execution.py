@@ -7,6 +7,14 @@ input gets before each step is the algorithm's business (:mod:`stewartsim.algori
 The hot loop calls the FMUs' C functions directly through ports bound once at setup
 (:meth:`stewartsim.slave.Slave.port`), moving values between FMUs without Python copies.
 
+The loop runs in C (:mod:`stewartsim.kernel`, build/libstewartsim_kernel.so), making the
+same FMU calls on the same buffers for up to 1000 steps per Python call, when at setup
+the library is built, ``use_kernel`` is true (and ``STEWARTSIM_KERNEL`` is not ``0``),
+every observer is a :class:`~stewartsim.observer.Recorder` of Float64 variables and every
+connection is Float64; scenarios are sampled in advance for it. Otherwise the Python loop
+below runs (the reference; the results are bit-identical). After setup, ``kernel`` is
+the compiled kernel or None, and ``kernel_reason`` says why not.
+
 Call order::
 
     ex = Execution("systems/kinematics_loop", step_size=1e-3,
@@ -14,6 +22,7 @@ Call order::
     rec = ex.add_observer(Recorder([...]))    # observers and scenario before setup
     ex.set_scenario(scenario)
     ex.setup(start_time=0.0, stop_time=10.0)  # instantiate, parameters, bind, compile
+                                               # (and the kernel, unless use_kernel = False)
     ex.initialize()                            # exchange initial values; observers see tick 0
     ex.do_step()                               # one base step ... or ex.run(10.0)
     ex.close()                                 # terminate and free (also via ``with``)
@@ -46,6 +55,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from . import kernel as _kernel
 from .algorithm import Algorithm, Link, Schedule, algorithm_from_name
 from .observer import Observer
 from .scenario import Scenario
@@ -131,6 +141,10 @@ class Execution:
         self.tick = 0
         self.expected_steps: int | None = None
         self.error: SlaveError | None = None
+        #: run the steps in the native kernel when possible (set before setup)
+        self.use_kernel = True
+        self.kernel: _kernel.Kernel | None = None
+        self.kernel_reason: str | None = "not set up"
         idx = {n: i for i, n in enumerate(self.names)}
         pairs: dict[tuple[int, int], list] = {}
         for c in system.connections:
@@ -236,6 +250,8 @@ class Execution:
             self._bind()
             for obs in self.observers:
                 obs.bind(self)
+            self.kernel, self.kernel_reason = (_kernel.attach(self) if self.use_kernel
+                                               else (None, "use_kernel is False"))
         except BaseException:
             self.close()
             raise
@@ -409,7 +425,7 @@ class Execution:
         return err
 
     def do_step(self, steps: int = 1) -> float:
-        """Advance ``steps`` base steps; returns the time reached, s."""
+        """Advance ``steps`` base steps; returns the time reached, s (in the kernel if any)."""
         if self.state == "setup":
             self.initialize()
         if self.state != "initialized":
@@ -420,6 +436,9 @@ class Execution:
         observers = self.observers
         n = self.tick
         try:
+            if self.kernel is not None and self.kernel.covers(steps):
+                self.kernel.advance(steps)
+                return self.time
             for n in range(self.tick, self.tick + steps):
                 t.value = (start + n * step) / NS_PER_S
                 self.tick = n
