@@ -100,6 +100,17 @@ def _sources(root: Path, folder: Path) -> dict[str, Path]:
     return files
 
 
+def _reproducible_writer(z: zipfile.ZipFile):
+    """``put(name, data)`` with a fixed timestamp and mode, so the same files give the same
+    FMU bytes (and SHA-256 in result side files) on every build."""
+    def put(name: str, data) -> None:
+        info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+        info.compress_type = zipfile.ZIP_DEFLATED
+        info.external_attr = (0o755 if name.endswith(".so") else 0o644) << 16
+        z.writestr(info, data)
+    return put
+
+
 def build(names: list[str] | None = None, root: Path = ROOT, build_dir: Path | None = None,
           jobs: int | None = None, quiet: bool = False) -> list[Path]:
     """Generate, compile and package components; return the FMU paths written.
@@ -157,15 +168,16 @@ def build(names: list[str] | None = None, root: Path = ROOT, build_dir: Path | N
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = path.with_suffix(".fmu.tmp")
             with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-                z.writestr("modelDescription.xml", md)
-                z.write(binary, f"binaries/{_BINARY_DIR[version]}/{name}.so")
+                put = _reproducible_writer(z)
+                put("modelDescription.xml", md)
+                put(f"binaries/{_BINARY_DIR[version]}/{name}.so", binary.read_bytes())
                 for s in src_names:
-                    z.write(sources[s], f"sources/{s}")
-                z.write(gen_dir / name / "model_variables.h", "sources/model_variables.h")
-                z.writestr("sources/buildDescription.xml", bd)
+                    put(f"sources/{s}", sources[s].read_bytes())
+                put("sources/model_variables.h", (gen_dir / name / "model_variables.h").read_bytes())
+                put("sources/buildDescription.xml", bd)
                 readme = folder / "README.md"
                 if readme.exists():
-                    z.write(readme, "documentation/README.md")
+                    put("documentation/README.md", readme.read_bytes())
             os.replace(tmp, path)
             written.append(path)
     return written
