@@ -261,6 +261,19 @@ def _progress(total: float, quiet: bool):
                 bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
 
 
+# ---- diagnose ---------------------------------------------------------------------------
+@subcommand("diagnose", help="hold a system against measured data: find the residual, trace it "
+                             "to the effects the model lacks, report before and after",
+            passthrough=True, examples="""
+                stewartsim diagnose emps ../shared/data/emps/DATA_EMPS.mat
+                stewartsim diagnose systems/emps measured.csv --map systems/emps/emps.map.toml
+                stewartsim diagnose --help""")
+def _diagnose(args) -> int:
+    """Run stewartsim.diagnose on a system and a record; writes results/<system>/."""
+    from . import diagnose
+    return diagnose.main(list(args.rest))
+
+
 # ---- tune -------------------------------------------------------------------------------
 @subcommand("tune", help="design servo gains for a SPEC on the linear loop, verify them in "
                          "the co-simulation",

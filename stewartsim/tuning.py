@@ -56,7 +56,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-__all__ = [
+__all__ = ["settling_time", 
     "EMPS_COMMAND_LIMIT",
     "METRIC_UNITS",
     "SSV_NAMESPACE",
@@ -863,7 +863,9 @@ def _step(model: LoopModel, amplitude: float, duration: float):
     return t, y[:, 0], y[:, 1], t, y[:, 2]
 
 
-def _settling_time(t: np.ndarray, y: np.ndarray, final: float, band: float = 0.02) -> float:
+def settling_time(t: np.ndarray, y: np.ndarray, final: float, band: float = 0.02) -> float:
+    """Time (s) of the last exit of ``y`` from the band ``final +- band |final|``: 0 when it
+    never leaves, inf when it is still outside at the end."""
     err = np.abs(y - final) - band * abs(final)
     out = np.nonzero(err > 0.0)[0]
     if out.size == 0:
@@ -930,7 +932,7 @@ def loop_metrics(model: LoopModel, scenario: Scenario | None = None) -> Metrics:
     if final != 0.0:
         peak = _peak_refined(t, q * math.copysign(1.0, final)) * math.copysign(1.0, final)
         overshoot = max(0.0, (peak - final) / final)
-        settle = _settling_time(t, q, final)
+        settle = settling_time(t, q, final)
     else:
         overshoot = settle = math.nan
     vmax = max(_peak_refined(t, v), _peak_refined(t, -v))
