@@ -659,10 +659,12 @@ _BUILTIN = {
                    {"template": "base_joint_angle_error"}, {"template": "platform_joint_angle_error"}],
     },
 }
+# the same closed loop driven by a measured commanded pose (systems/tank_measured)
+_BUILTIN["tank_measured"] = _BUILTIN["tank_simulator"]
 
 
 def builtin_library(system: str) -> EffectLibrary:
-    """The built-in library of a known system ("emps", "tank_simulator").
+    """The built-in library of a known system ("emps", "tank_simulator", "tank_measured").
 
     Used when the system has no ``effects.toml``; the TOML beside the system wins.
     """

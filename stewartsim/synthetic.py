@@ -442,12 +442,12 @@ def tank_record(effects: Mapping[str, object], *, duration: float = 4.0, seed: i
                 system: str | Path | None = None) -> SyntheticRecord:
     """A synthetic Tank Simulator record with `effects` on, through the co-simulation master.
 
-    The system runs its own trajectory (systems/tank_simulator: the yaw sine of paper 000);
-    recorded are the commanded pose (the trajectory FMU's outputs), the six encoders and
+    The command is the trajectory of `system` (systems/tank_simulator: the yaw sine of paper
+    000); the rig is systems/tank_measured, the same loop fed that command from outside, with
+    `effects` on; recorded are the commanded pose (the trajectory FMU's outputs), the six encoders and
     the tracker pose (:data:`TANK_CHANNELS`). The MAP binds the commanded pose to the
-    inputs of the kinematics (``ik.pose.*`` and ``compensator.pose.*``), so diagnosing the
-    record needs a variant of the system that takes the pose from outside instead of from
-    its trajectory component.
+    inputs of the kinematics (``ik.pose.*`` and ``compensator.pose.*``) of
+    systems/tank_measured, the same loop without its trajectory component.
 
     Parameters
     ----------
@@ -455,31 +455,38 @@ def tank_record(effects: Mapping[str, object], *, duration: float = 4.0, seed: i
         Effects of the tank library and their magnitudes (e.g. ``{"screw_lead": 0.02}``).
     duration : float, s
     base : mapping, optional
-        Truth before the effects; default ``{"fk.screw.lead": 0.0}``: the nominal model of
-        the story has no coupling, so ``screw_lead`` puts it in.
+        Truth before the effects, as overrides of systems/tank_measured (default none: its
+        nominal model knows no screw coupling, Da = 0, so ``screw_lead`` puts it into the
+        mechanism, the paper's own story).
     library : EffectLibrary, optional
         Default :func:`stewartsim.effects.library_for_system` of the system.
     system : str or Path, optional
-        Default systems/tank_simulator.
+        Where the command comes from; default systems/tank_simulator.
     """
     from .diagnose import FmuSimulator
 
-    sdir = Path(system) if system else _REPO / "systems" / "tank_simulator"
-    lib = library or library_for_system(sdir)
+    # the command: the paper's yaw sine as systems/tank_simulator's trajectory gives it
     ins, outs = TANK_CHANNELS["inputs"], TANK_CHANNELS["outputs"]
     h = 1e-3
     time = h * np.arange(int(round(duration / h)))
     cmd_vars = [f"trajectory.pose.{a}" for a in _POSE]
-    recorded = cmd_vars + [c.variable for c in outs]
-    def make(inp):
-        return FmuSimulator(sdir, {}, recorded, time=time)
+    source = Path(system) if system else _REPO / "systems" / "tank_simulator"
+    command = FmuSimulator(source, {}, cmd_vars, time=time).simulate({})
+    # the rig: the same loop fed that command from outside (systems/tank_measured), so the
+    # record is replayed by the diagnosis exactly as it was made
+    rig = _REPO / "systems" / "tank_measured"
+    lib = library or library_for_system(rig)
+    drive = {}
+    for c, var in zip(ins, cmd_vars):
+        for target in (c.variable, *c.drives):
+            drive[target] = np.asarray(command[var], dtype=float)
 
-    base = {"fk.screw.lead": 0.0} if base is None else dict(base)
-    rec = generate(make, lib, effects, time=time, inputs={}, input_channels=(), output_channels=outs, seed=seed,
-                   noise=noise, base=base,
+    def make(inp):
+        return FmuSimulator(rig, inp, [c.variable for c in outs], time=time)
+
+    base = {} if base is None else dict(base)
+    rec = generate(make, lib, effects, time=time, inputs=drive, input_channels=ins, output_channels=outs,
+                   seed=seed, noise=noise, base=base,
                    description=f"synthetic Tank Simulator record, effects "
                                f"{', '.join(f'{k} = {v}' for k, v in effects.items()) or 'none'}, seed {seed}")
-    for c, var in zip(ins, cmd_vars):
-        rec.columns[c.column] = rec.clean[var] / UNITS[c.unit][1]
-    rec.inputs = list(ins)
     return rec
