@@ -28,6 +28,7 @@ test-slow: fmus
 bench: fmus
 	$(BIN)/python benchmarks/bench_kinematics.py
 	$(BIN)/python -m stewartsim.bench systems/tank_simulator
+	$(BIN)/python benchmarks/bench_diagnose.py
 
 clean:
 	rm -rf build fmus
