@@ -56,6 +56,7 @@ __all__ = [
     "generate",
     "emps_record",
     "tank_record",
+    "MULTI_AXIS",
 ]
 
 _REPO = Path(__file__).resolve().parents[1]
@@ -437,9 +438,18 @@ def emps_record(effects: Mapping[str, object], *, duration: float = 8.0, dt: flo
                                 f"{', '.join(f'{k} = {v}' for k, v in effects.items()) or 'none'}, seed {seed}")
 
 
+#: a multi-axis excitation for tank_record: the paper's yaw sine plus heave, roll and pitch at
+#: other frequencies, so that pose-dependent effects (joint position errors) separate
+MULTI_AXIS = {"trajectory.z.amplitude": 0.05, "trajectory.z.frequency": 0.37,
+              "trajectory.roll.amplitude": 0.12, "trajectory.roll.frequency": 0.23,
+              "trajectory.pitch.amplitude": 0.12, "trajectory.pitch.frequency": 0.31,
+              "trajectory.pitch.phase": 1.0}
+
+
 def tank_record(effects: Mapping[str, object], *, duration: float = 4.0, seed: int = 0, noise: bool = True,
                 base: Mapping[str, float] | None = None, library: EffectLibrary | None = None,
-                system: str | Path | None = None) -> SyntheticRecord:
+                system: str | Path | None = None,
+                excitation: Mapping[str, float] | None = None) -> SyntheticRecord:
     """A synthetic Tank Simulator record with `effects` on, through the co-simulation master.
 
     The command is the trajectory of `system` (systems/tank_simulator: the yaw sine of paper
@@ -462,6 +472,10 @@ def tank_record(effects: Mapping[str, object], *, duration: float = 4.0, seed: i
         Default :func:`stewartsim.effects.library_for_system` of the system.
     system : str or Path, optional
         Where the command comes from; default systems/tank_simulator.
+    excitation : mapping, optional
+        Parameter overrides of the command source (e.g. ``{"trajectory.roll.amplitude": 0.1}``)
+        for a richer motion than the paper's yaw sine: effects that only a multi-axis motion
+        tells apart (the joint position errors) need one. Use :data:`MULTI_AXIS`.
     """
     from .diagnose import FmuSimulator
 
@@ -471,7 +485,8 @@ def tank_record(effects: Mapping[str, object], *, duration: float = 4.0, seed: i
     time = h * np.arange(int(round(duration / h)))
     cmd_vars = [f"trajectory.pose.{a}" for a in _POSE]
     source = Path(system) if system else _REPO / "systems" / "tank_simulator"
-    command = FmuSimulator(source, {}, cmd_vars, time=time).simulate({})
+    command = FmuSimulator(source, {}, cmd_vars, time=time,
+                           parameters=dict(excitation or {})).simulate({})
     # the rig: the same loop fed that command from outside (systems/tank_measured), so the
     # record is replayed by the diagnosis exactly as it was made
     rig = _REPO / "systems" / "tank_measured"
