@@ -111,6 +111,7 @@ import numpy as np
 import scipy.optimize
 
 from . import tuning
+from .emps import KP, KV
 from .execution import Execution
 from .observer import Recorder
 from .scenario import Scenario
@@ -141,7 +142,7 @@ __all__ = [
 EXIT_INFEASIBLE = 3
 
 #: The EMPS bench's gains (EMPS_Description sec. 1.3), kp in 1/s, kv in V/(m/s).
-PUBLISHED_EMPS_GAINS = {"kp": 160.18, "kv": 243.45}
+PUBLISHED_EMPS_GAINS = {"kp": KP, "kv": KV}
 
 #: "the bandwidth of the position loop equal to 20 Hz" (EMPS_Description sec. 1.3).
 PUBLISHED_EMPS_BANDWIDTH_HZ = 20.0

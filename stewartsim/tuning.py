@@ -56,7 +56,10 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-__all__ = ["settling_time", 
+from .emps import GTAU, KP, KV
+
+__all__ = [
+    "settling_time",
     "EMPS_COMMAND_LIMIT",
     "METRIC_UNITS",
     "SSV_NAMESPACE",
@@ -535,9 +538,9 @@ class EmpsAxis(_SampledLoop):
 
     mass: float = 95.1089
     viscous: float = 203.5034
-    drive_gain: float = 35.15
-    kp: float = 160.18
-    kv: float = 243.45
+    drive_gain: float = GTAU
+    kp: float = KP
+    kv: float = KV
     period: float = 1e-3
     delay_samples: int = 0
     delay_at: str = "command"
