@@ -33,11 +33,17 @@ bench: fmus
 	$(BIN)/python benchmarks/bench_sweep.py --only batch
 	$(BIN)/python benchmarks/bench_diagnose.py
 
-# 10^6 random legal and illegal FMI calls per binary (FMI 2 and 3), then 10^5 with the harness
-# under AddressSanitizer/UBSan (`make test` runs 10^4 per binary)
+# 10^6 random legal and illegal FMI calls per binary (FMI 2 and 3), then every FMU built with
+# AddressSanitizer/UBSan into build/sanitize/fmus (not fmus/) and 10^5 calls per binary through
+# an instrumented harness: any sanitizer report fails (`make test` runs 10^4 per binary)
+SANITIZE = -fsanitize=address,undefined -fno-omit-frame-pointer -g
+
 fuzz: fmus
 	STEWARTSIM_FUZZ_CALLS=1000000 $(BIN)/python -m pytest -q -p no:cacheprovider tests/tools/test_fuzz.py
-	STEWARTSIM_FUZZ_CALLS=100000 STEWARTSIM_FUZZ_CFLAGS="-fsanitize=address,undefined" \
+	$(BIN)/python -m stewartsim.build.fmubuild --quiet --build-dir build/sanitize \
+	    --out-dir build/sanitize/fmus --cflags "$(SANITIZE)"
+	STEWARTSIM_FUZZ_CALLS=100000 STEWARTSIM_FUZZ_FMUS=build/sanitize/fmus \
+	    STEWARTSIM_FUZZ_CFLAGS="$(SANITIZE)" \
 	    $(BIN)/python -m pytest -q -p no:cacheprovider tests/tools/test_fuzz.py
 
 clean:

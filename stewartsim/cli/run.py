@@ -56,7 +56,10 @@ def _run(args) -> int:
     JSON side file names the system, the algorithm and step, every parameter applied
     and the SHA-256 of every FMU. Both are written atomically. If an FMU fails, what
     was recorded up to the failure is written with "complete": false and the error,
-    and the exit status is 1.
+    and the exit status is 1. An FMU that asks to terminate the simulation (FMI 3
+    terminateSimulation or earlyReturn, FMI 2 fmi2Terminated after a Discard) ends the
+    run the same way: the samples up to where the run ended, "complete": false, the
+    side file's "terminated" naming the FMU, how it asked and the time, exit status 1.
     """
     from stewartsim.master.execution import Execution
     from stewartsim.master.observer import Recorder, ResultStream, check_output

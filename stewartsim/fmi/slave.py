@@ -8,6 +8,13 @@ fixed list of values through a preallocated buffer) and a :class:`Stepper` (one 
 DoStep) once, then calls them without any Python-side conversion; they return the raw FMI
 status, and :meth:`Slave.error` turns a failed status into a :class:`SlaveError`.
 
+An FMU may ask to end the simulation: FMI 3 ``fmi3DoStep`` sets ``terminateSimulation``
+(with OK, Warning or Discard) or returns early (``earlyReturn``, ``lastSuccessfulTime``);
+an FMI 2 FMU returns Discard and then answers ``fmi2GetBooleanStatus(fmi2Terminated)``
+with true. :meth:`Slave.termination` reads that request after a step (the stepper's flags
+for FMI 3, the status calls for FMI 2) and :class:`SlaveTerminated` (a
+:class:`SlaveError`) reports it: which instance asked, at which time the run ends.
+
 Call order (stated once, checked by fmpy and by the FMU's own state machine)::
 
     slave = Slave.load("ActuatorServo", fmi_version=2, instance_name="servo")
@@ -48,7 +55,7 @@ from stewartsim.errors import RunFailed
 from stewartsim.fmi.model_description import ModelDescription, Variable, model_description
 from stewartsim.paths import fmu_path
 
-__all__ = ["SlaveError", "LogRecord", "Slave", "Port", "Stepper", "fmu_checksum",
+__all__ = ["SlaveError", "SlaveTerminated", "Termination", "LogRecord", "Slave", "Port", "Stepper", "fmu_checksum",
            "native_handle"]
 
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
@@ -64,6 +71,61 @@ class SlaveError(RunFailed):
         when = f" at t = {time:.9g} s" if time is not None else ""
         detail = "; ".join(messages[-5:]) or "the FMU logged no message"
         super().__init__(f"{instance}: {call} returned {status}{when}: {detail}")
+
+
+@dataclass(frozen=True)
+class Termination:
+    """An FMU's request to end the simulation, read after one of its steps.
+
+    Attributes
+    ----------
+    reason : {"terminateSimulation", "earlyReturn", "fmi2Terminated"}
+        How it asked: FMI 3 ``terminateSimulation`` at the end of a completed step, an
+        FMI 3 early return, or FMI 2 ``fmi2Terminated`` after a Discard.
+    last_time : float or None
+        ``lastSuccessfulTime`` (FMI 3 early return; FMI 2: ``fmi2LastSuccessfulTime`` when
+        the FMU answers it), s.
+    """
+
+    reason: str
+    last_time: float | None = None
+
+    @property
+    def step_completed(self) -> bool:
+        """True when the step reached its end (terminateSimulation without early return)."""
+        return self.reason == "terminateSimulation"
+
+
+class SlaveTerminated(SlaveError):
+    """An FMU asked to end the simulation (see :class:`Termination`); the run ended at ``time``.
+
+    ``step_status`` is the step's FMI status; ``status`` is that status when it is a
+    failure (Discard), else ``"Terminated"`` (what a caller that sorts failures by status
+    sees: the run did not reach its stop time, yet the step returned OK or Warning).
+    ``step_time`` is the communication point of the step that asked, ``time`` where the
+    run ended (the end of that step, or its start when the step did not complete: an
+    early return or a Discard).
+    """
+
+    def __init__(self, instance: str, time: float, call: str, status: str,
+                 messages: list[str], termination: Termination, step_time: float):
+        self.termination, self.step_time, self.step_status = termination, step_time, status
+        super().__init__(instance, time, call,
+                         status if status not in ("OK", "Warning") else "Terminated", messages)
+        how = {"terminateSimulation": "with terminateSimulation",
+               "earlyReturn": "early (earlyReturn)",
+               "fmi2Terminated": "and fmi2Terminated"}
+        last = termination.last_time
+        detail = "; ".join(messages[-5:])
+        self.args = (
+            f"{instance}: {call} returned {status} at t = {step_time:.9g} s "
+            f"{how.get(termination.reason, termination.reason)}"
+            + (f", lastSuccessfulTime = {last:.9g} s" if last is not None else "")
+            + f": the FMU asked to terminate the simulation; the run ended at "
+              f"t = {time:.9g} s" + (f": {detail}" if detail else ""),)
+
+    def __str__(self) -> str:
+        return self.args[0]
 
 
 @dataclass
@@ -138,16 +200,27 @@ class Stepper:
 
     The communication point is read from ``time`` (a ``ctypes.c_double`` shared by every
     stepper of a master, set once per communication step). Bind with :meth:`Slave.stepper`.
+    ``out`` (FMI 3; None for FMI 2) holds what fmi3DoStep returned through its pointers:
+    ``eventHandlingNeeded``, ``terminateSimulation``, ``earlyReturn``,
+    ``lastSuccessfulTime``; :attr:`requested` is true when the FMU asked to stop.
     """
 
-    __slots__ = ("slave", "step_size", "time", "fn", "args")
+    __slots__ = ("slave", "step_size", "time", "fn", "args", "out")
 
-    def __init__(self, slave: "Slave", step_size: float, time: ctypes.c_double, fn, args):
+    def __init__(self, slave: "Slave", step_size: float, time: ctypes.c_double, fn, args,
+                 out=None):
         self.slave, self.step_size, self.time, self.fn, self.args = \
             slave, step_size, time, fn, args
+        self.out = out
 
     def __call__(self) -> int:
         return self.fn(*self.args)
+
+    @property
+    def requested(self) -> bool:
+        """FMI 3: the last step set ``terminateSimulation`` or ``earlyReturn``."""
+        out = self.out
+        return out is not None and (out[1].value or out[2].value)
 
 
 def fmu_checksum(path: str | Path) -> str:
@@ -339,10 +412,44 @@ class Slave:
             args = (handle, time, h, ctypes.c_int(1))
         else:
             fn, handle = self._raw("fmi3DoStep")
-            self._step_out = out = (ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(),
-                                    ctypes.c_double())
+            out = (ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double())
             args = (handle, time, h, ctypes.c_bool(True)) + tuple(ctypes.byref(o) for o in out)
+            return Stepper(self, step_size, time, fn, args, out)
         return Stepper(self, step_size, time, fn, args)
+
+    def termination(self, status: int, stepper: Stepper | None = None) -> Termination | None:
+        """The FMU's request to end the simulation after a step that returned ``status``.
+
+        FMI 3: from ``stepper.out`` (what fmi3DoStep returned), which is cleared.
+        FMI 2: after a Discard, ``fmi2GetBooleanStatus(fmi2Terminated)`` (and
+        ``fmi2GetRealStatus(fmi2LastSuccessfulTime)``); an FMU that does not answer
+        them (a status other than OK) does not ask. None when it does not ask.
+        """
+        if self.fmi_version == 3:
+            if stepper is None or stepper.out is None or not stepper.requested:
+                return None
+            _, terminate, early, last = stepper.out
+            result = Termination("earlyReturn" if early.value else "terminateSimulation",
+                                 last.value if early.value else None)
+            terminate.value = early.value = False
+            return result
+        if int(status) != 2:
+            return None
+        flag, real = ctypes.c_int(0), ctypes.c_double(float("nan"))
+        fn, handle = self._raw("fmi2GetBooleanStatus")
+        if fn(handle, ctypes.c_int(3), ctypes.byref(flag)) != 0 or not flag.value:  # fmi2Terminated
+            return None
+        fn, handle = self._raw("fmi2GetRealStatus")
+        ok = fn(handle, ctypes.c_int(2), ctypes.byref(real)) == 0   # fmi2LastSuccessfulTime
+        return Termination("fmi2Terminated", real.value if ok and np.isfinite(real.value) else None)
+
+    def terminated(self, call: str, status: int, termination: Termination, step_time: float,
+                   time: float) -> SlaveTerminated:
+        """The :class:`SlaveTerminated` for ``termination`` of the step from ``step_time``."""
+        self.time = time
+        msgs = [r.message for r in self.log[-8:] if r.status != "OK"]
+        return SlaveTerminated(self.name, time, call, _STATUS.get(int(status), str(status)),
+                               msgs, termination, step_time)
 
     def error(self, call: str, status: int, time: float | None) -> SlaveError:
         """The :class:`SlaveError` for a raw call that returned ``status`` at ``time``."""
@@ -390,9 +497,23 @@ class Slave:
         self._call("exitInitializationMode", self._fmu.exitInitializationMode)
 
     def step(self, t: float, h: float) -> None:
-        """Advance from ``t`` to ``t + h``; raises :class:`SlaveError` on discard or error."""
+        """Advance from ``t`` to ``t + h``; raises :class:`SlaveError` on discard or error.
+
+        :class:`SlaveTerminated` (a SlaveError) when the FMU asks to end the simulation.
+        """
         self.time = t
-        self._call("doStep", self._fmu.doStep, t, h)
+        try:
+            out = self._call("doStep", self._fmu.doStep, t, h)
+        except SlaveError as exc:
+            request = self.termination(2) if exc.status == "Discard" else None
+            if request is None:
+                raise
+            raise self.terminated("doStep", 2, request, t, t) from None
+        if self.fmi_version == 3 and (out[1] or out[2]):
+            request = Termination("earlyReturn" if out[2] else "terminateSimulation",
+                                  out[3] if out[2] else None)
+            end = t + h if request.step_completed else t
+            raise self.terminated("doStep", 0, request, t, end)
         self.time = t + h
 
     def reset(self) -> None:

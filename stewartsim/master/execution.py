@@ -42,6 +42,17 @@ execution gives the same bits as a fresh one (``tests/master/test_reset.py``). A
 messages; the execution is then failed, and what the observers recorded up to the last
 completed step stays with them.
 
+An FMU that asks to end the simulation (FMI 3 ``terminateSimulation`` or ``earlyReturn``
+from ``fmi3DoStep``, FMI 2 ``fmi2Terminated`` after a Discard) ends the run, in both loops
+alike (:meth:`Execution.requested`): a step that completed with terminateSimulation ends
+the run at the end of that step (the other components make their calls up to there, and
+the observers see it); an early return or a Discard ends it at the start of that step
+(the last communication point every component reached). Then
+:class:`~stewartsim.fmi.slave.SlaveTerminated` (a SlaveError, so a run failure: the run
+did not reach its stop time) names the component, how it asked and the time the run
+ended; the execution is failed, as after an FMU error, and its ``error`` is that
+exception.
+
 Example
 -------
 >>> from stewartsim.master.execution import Execution
@@ -82,7 +93,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from stewartsim.fmi.slave import Slave, SlaveError, fmu_checksum
+from stewartsim.fmi.slave import Slave, SlaveError, SlaveTerminated, Termination, fmu_checksum
 from stewartsim.master import kernel as _kernel
 from stewartsim.master.algorithm import Algorithm, Link, Schedule, algorithm_from_name
 from stewartsim.master.observer import Observer
@@ -91,7 +102,7 @@ from stewartsim.master.scenario import Scenario
 from stewartsim.system.ssp import System, load_system, read_ssv
 from stewartsim.system.validation import SystemValidationError, check_system, check_variable
 
-__all__ = ["Execution", "ticks_from_seconds"]
+__all__ = ["Execution", "StopRequest", "ticks_from_seconds"]
 
 log = logging.getLogger(__name__)
 
@@ -112,6 +123,18 @@ def _version() -> str:
         return version("stewartsim")
     except Exception:  # pragma: no cover - not installed
         return "unknown"
+
+
+@dataclasses.dataclass(frozen=True)
+class StopRequest:
+    """A completed step's request to end the simulation: the run stops at ``tick``."""
+
+    tick: int
+    component: int
+    call: str
+    status: int
+    termination: Termination
+    step_tick: int
 
 
 class Execution:
@@ -166,6 +189,8 @@ class Execution:
         self.tick = 0
         self.expected_steps: int | None = None
         self.error: SlaveError | None = None
+        #: a completed step asked to end the simulation: where the run stops (or None)
+        self.stop_request: StopRequest | None = None
         #: run the steps in the native kernel when possible (set before setup)
         self.use_kernel = True
         self.kernel: _kernel.Kernel | None = None
@@ -288,11 +313,18 @@ class Execution:
         if steps < 0:
             raise ValueError(f"stop time {stop_time} s is before the start time "
                              f"{self.start_time} s")
+        if 0 < steps < 1:
+            raise ValueError(self._longer_than_run(stop_ticks))
         if steps != int(steps):
             raise ValueError(f"stop time {stop_time} s is not a whole number of steps of "
                              f"{self.step_size} s after the start {self.start_time} s")
         self.expected_steps = int(steps)
         self.stop_time = stop_ticks / NS_PER_S
+
+    def _longer_than_run(self, stop_ticks: int) -> str:
+        return (f"the communication step {self.step_size:g} s is longer than the run from "
+                f"{self.start_time:g} s to {stop_ticks / NS_PER_S:g} s: give a step of at "
+                f"most {(stop_ticks - self.start_ticks) / NS_PER_S:g} s or a later stop time")
 
     def _set_parameters(self, name: str) -> None:
         """Set component ``name``'s checked parameters on its (instantiated) slave."""
@@ -365,6 +397,7 @@ class Execution:
         self.checked = checked
         self.run_parameters = dict(parameters or {})
         self.state, self.error, self.tick = "failed", None, 0
+        self.stop_request = None
         for name in self.names:
             slave = self.slaves[name]
             slave.reset()
@@ -455,9 +488,47 @@ class Execution:
         messages); both loops report a failed call through it.
         """
         t = (self.start_ticks + tick * self.step_ticks) / NS_PER_S
-        err = self.slaves[self.names[call.component]].error(call.label, status, t)
+        slave = self.slaves[self.names[call.component]]
+        request = slave.termination(status, call.stepper) if call.kind == "step" else None
+        if request is not None:     # a Discard with terminateSimulation / fmi2Terminated
+            err = slave.terminated(call.label, status, request, t, t)
+            self.state, self.error = "failed", err
+            return err
+        err = slave.error(call.label, status, t)
         self.state = "failed"
         self.error = err
+        return err
+
+    def requested(self, call: Call, status: int, tick: int) -> None:
+        """Step ``call`` of tick ``tick`` returned ``status`` (OK or Warning) asking to stop.
+
+        Both loops call this when a step's flags ask to end the simulation. An early
+        return raises :class:`SlaveTerminated` at once (the run ends at tick ``tick``);
+        terminateSimulation sets :attr:`stop_request` to the end of that step (the
+        earliest of several), where the loop raises :meth:`stop_at_request`.
+        """
+        slave = self.slaves[self.names[call.component]]
+        request = slave.termination(status, call.stepper)
+        if request is None:
+            return
+        if not request.step_completed:
+            t = self.plan.time_of(tick)
+            self.tick = tick
+            err = slave.terminated(call.label, status, request, t, t)
+            self.state, self.error = "failed", err
+            raise err
+        stop = tick + self.decimations[slave.name]
+        if self.stop_request is None or stop < self.stop_request.tick:
+            self.stop_request = StopRequest(stop, call.component, call.label, status, request,
+                                            tick)
+
+    def stop_at_request(self) -> SlaveTerminated:
+        """The :class:`SlaveTerminated` of :attr:`stop_request`, reached; the execution ends."""
+        r = self.stop_request
+        slave = self.slaves[self.names[r.component]]
+        err = slave.terminated(r.call, r.status, r.termination, self.plan.time_of(r.step_tick),
+                               self.plan.time_of(r.tick))
+        self.state, self.error = "failed", err
         return err
 
     def do_step(self, steps: int = 1) -> float:
@@ -483,9 +554,13 @@ class Execution:
                     status = call.fn(*call.args)
                     if status > 1:
                         raise self.fail(call, status, n)
+                    if call.kind == "step" and call.stepper.requested:
+                        self.requested(call, status, n)
                 self.tick = n + 1
                 for obs in observers:
                     obs.observe(n + 1)
+                if self.stop_request is not None and n + 1 >= self.stop_request.tick:
+                    raise self.stop_at_request()
         except SlaveError as exc:
             self.state, self.error = "failed", exc
             raise
@@ -510,6 +585,11 @@ class Execution:
             self.setup(stop_time=stop_time)
         stop_ticks = ticks_from_seconds(stop_time, "stop time")
         total = (stop_ticks - self.start_ticks) / self.step_ticks
+        if total < 0:
+            raise ValueError(f"stop time {stop_time} s is before the start time "
+                             f"{self.start_time} s")
+        if 0 < total < 1:
+            raise ValueError(self._longer_than_run(stop_ticks))
         if total != int(total):
             raise ValueError(f"stop time {stop_time} s is not a whole number of steps of "
                              f"{self.step_size} s after the start {self.start_time} s")
@@ -576,6 +656,12 @@ class Execution:
             "feedback": self.feedback,
             "components": comps,
             "connections": [str(c) for c in self.system.connections],
+            **({"terminated": {"component": self.error.instance,
+                               "reason": self.error.termination.reason,
+                               "step_time": self.error.step_time,
+                               "time": self.error.time,
+                               "last_successful_time": self.error.termination.last_time}}
+               if isinstance(self.error, SlaveTerminated) else {}),
             "scenario": None if self.scenario is None else {
                 "description": self.scenario.description,
                 "variables": self.scenario.variables},

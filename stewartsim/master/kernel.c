@@ -15,6 +15,12 @@
  * The run stops at the first status above Warning (fmi2Warning = fmi3Warning = 1) and
  * reports which operation of which step failed; what was recorded up to the last
  * completed step stays in the recorder rows.
+ *
+ * An FMI 3 step that asks to end the simulation (terminateSimulation or earlyReturn with
+ * OK or Warning) stops the run with SK_REQUEST: an early return at once (its step is not
+ * completed), terminateSimulation after the rest of that tick and its observers (the
+ * step is completed). The result holds the flags of the step that stopped the run (for a
+ * failed FMI 3 step too), so the Python side reports the request as its loop does.
  */
 #include <stddef.h>
 #include <stdint.h>
@@ -43,7 +49,7 @@ enum {
 };
 
 /* Internal failures (negative, never an FMI status) */
-enum { SK_BAD_CODE = -1, SK_NO_ROOM = -2, SK_NO_SAMPLE = -3 };
+enum { SK_BAD_CODE = -1, SK_NO_ROOM = -2, SK_NO_SAMPLE = -3, SK_REQUEST = -4 };
 
 typedef union {
     fmi2GetRealTYPE *get2;
@@ -90,10 +96,22 @@ typedef struct {
     int64_t op;             /* failure: index into ops or observe */
     int32_t status;         /* failure: FMI status > Warning, or SK_BAD_CODE.. (< 0); else 0 */
     int32_t observer;       /* failure: 1 when it is an observer operation */
+    int32_t step_status;    /* SK_REQUEST: the FMI status of the step that asked */
+    int32_t terminate;      /* FMI 3 step that stopped the run: terminateSimulation */
+    int32_t early;          /* ... earlyReturn */
+    int32_t pad;
+    double last;            /* ... lastSuccessfulTime, s */
 } sk_result;
 
-/* One GET, SET or DOSTEP; returns the FMI status (or an internal code < 0). */
-static int sk_call(const sk_op *op, double t)
+/* What an FMI 3 step returned through its pointers */
+typedef struct {
+    fmi3Boolean terminate, early;
+    fmi3Float64 last;
+} sk_flags;
+
+/* One GET, SET or DOSTEP; returns the FMI status (or an internal code < 0). An FMI 3
+ * DOSTEP writes its terminateSimulation, earlyReturn and lastSuccessfulTime to *flags. */
+static int sk_call(const sk_op *op, double t, sk_flags *flags)
 {
     switch (op->code) {
     case SK_GET2:
@@ -107,10 +125,12 @@ static int sk_call(const sk_op *op, double t)
     case SK_SET3:
         return (int)op->fn.set3(op->instance, op->vr, op->n, op->values, op->n);
     case SK_STEP3: {
-        fmi3Boolean event = fmi3False, terminate = fmi3False, early = fmi3False;
-        fmi3Float64 last = t;
-        return (int)op->fn.step3(op->instance, t, op->h, fmi3True, &event, &terminate,
-                                 &early, &last);
+        fmi3Boolean event = fmi3False;
+        flags->terminate = fmi3False;
+        flags->early = fmi3False;
+        flags->last = t;
+        return (int)op->fn.step3(op->instance, t, op->h, fmi3True, &event, &flags->terminate,
+                                 &flags->early, &flags->last);
     }
     default:
         return SK_BAD_CODE;
@@ -156,10 +176,18 @@ SK_EXPORT int64_t sk_layout(int which)
     }
 }
 
+static void sk_keep_flags(sk_result *result, const sk_flags *flags)
+{
+    result->terminate = flags->terminate ? 1 : 0;
+    result->early = flags->early ? 1 : 0;
+    result->last = flags->last;
+}
+
 /*
  * Run steps tick .. tick + steps - 1. Returns 0 when all are done, else the failing status
- * (see sk_result). result->done counts the steps whose operations all succeeded (an
- * observer failure after step n counts step n as done, as the Python master does).
+ * or SK_REQUEST (see sk_result). result->done counts the steps whose operations all
+ * succeeded (an observer failure after step n counts step n as done, as the Python master
+ * does; so does a terminateSimulation request in step n, an early return does not).
  */
 SK_EXPORT int sk_run(const sk_plan *plan, int64_t tick, int64_t steps, sk_result *result)
 {
@@ -169,17 +197,27 @@ SK_EXPORT int sk_run(const sk_plan *plan, int64_t tick, int64_t steps, sk_result
         const double t = (double)(plan->start_ticks + n * plan->step_ticks) / 1e9;
         const int64_t p = n % plan->period;
         const int64_t reached = n + 1;
-        int64_t k;
+        int64_t k, request = -1;
+        sk_flags flags = {fmi3False, fmi3False, 0.0};
         for (k = plan->first[p]; k < plan->first[p + 1]; k++) {
             const sk_op *op = &plan->ops[k];
             int status = (op->code == SK_SCEN2 || op->code == SK_SCEN3)
-                             ? sk_scenario(op, n) : sk_call(op, t);
-            if (status > fmi2Warning || status < 0) {
+                             ? sk_scenario(op, n) : sk_call(op, t, &flags);
+            const int asks = op->code == SK_STEP3 && (flags.terminate || flags.early);
+            if (status > fmi2Warning || status < 0 || (asks && flags.early)) {
                 result->done = n - tick;
                 result->tick = n;
                 result->op = k;
-                result->status = status;
-                return status;
+                result->status = status > fmi2Warning || status < 0 ? status : SK_REQUEST;
+                result->step_status = status;
+                if (op->code == SK_STEP3)
+                    sk_keep_flags(result, &flags);
+                return result->status;
+            }
+            if (asks && request < 0) {      /* the first request of this tick */
+                request = k;
+                result->step_status = status;
+                sk_keep_flags(result, &flags);
             }
         }
         for (k = 0; k < plan->n_observe; k++) {
@@ -189,7 +227,7 @@ SK_EXPORT int sk_run(const sk_plan *plan, int64_t tick, int64_t steps, sk_result
                 continue;
             status = op->code == SK_RECORD
                          ? sk_record(op, plan->start_ticks + reached * plan->step_ticks)
-                         : sk_call(op, t);
+                         : sk_call(op, t, &flags);
             if (status > fmi2Warning || status < 0) {
                 result->done = reached - tick;
                 result->tick = reached;
@@ -198,6 +236,13 @@ SK_EXPORT int sk_run(const sk_plan *plan, int64_t tick, int64_t steps, sk_result
                 result->observer = 1;
                 return status;
             }
+        }
+        if (request >= 0) {
+            result->done = reached - tick;
+            result->tick = n;
+            result->op = request;
+            result->status = SK_REQUEST;
+            return SK_REQUEST;
         }
     }
     result->done = steps;

@@ -30,7 +30,11 @@ so ``run``'s callbacks, Ctrl-C and growing recorders work as before. The C loop 
 the first status above Warning and says which operation of which step failed; the
 execution then raises the same :class:`~stewartsim.fmi.slave.SlaveError` as the Python loop
 (component, call, time, the FMU's messages), with the tick and every recorder's rows up
-to the last completed step.
+to the last completed step. An FMI 3 step that asks to end the simulation
+(``terminateSimulation``, ``earlyReturn``) stops the C loop as it stops the Python loop
+(:meth:`~stewartsim.master.execution.Execution.requested`): the kernel hands the step's
+flags to the stepper's ``out`` and the execution decides, as for its own loop, where the
+run ends and raises :class:`~stewartsim.fmi.slave.SlaveTerminated`.
 
 The kernel is used when the library exists (:func:`library_path`), ``STEWARTSIM_KERNEL``
 is not ``0``, the execution's ``use_kernel`` is true at setup, every observer is a
@@ -85,6 +89,8 @@ _CODES = {(2, "get"): GET2, (2, "set"): SET2, (2, "step"): STEP2, (2, "scenario"
           (3, "get"): GET3, (3, "set"): SET3, (3, "step"): STEP3, (3, "scenario"): SCEN3}
 _INTERNAL = {-1: "unknown operation code", -2: "recorder rows exhausted",
              -3: "scenario sample missing"}
+#: sk_run's return when an FMI 3 step asked to end the simulation (kernel.c SK_REQUEST)
+REQUEST = -4
 
 
 class _Op(ctypes.Structure):
@@ -108,7 +114,9 @@ class _Plan(ctypes.Structure):
 
 class _Result(ctypes.Structure):
     _fields_ = [("done", ctypes.c_int64), ("tick", ctypes.c_int64), ("op", ctypes.c_int64),
-                ("status", ctypes.c_int32), ("observer", ctypes.c_int32)]
+                ("status", ctypes.c_int32), ("observer", ctypes.c_int32),
+                ("step_status", ctypes.c_int32), ("terminate", ctypes.c_int32),
+                ("early", ctypes.c_int32), ("pad", ctypes.c_int32), ("last", ctypes.c_double)]
 
 
 class KernelUnsupported(Exception):
@@ -325,9 +333,14 @@ class Kernel:
         ex.tick = int(ex.tick)
         end = ex.tick + int(steps)
         res = self._result
-        while ex.tick < end:
+        while ex.tick < end or (ex.stop_request is not None
+                                and ex.tick >= ex.stop_request.tick):
             n0 = ex.tick
             k = min(CHUNK, end - n0)
+            if ex.stop_request is not None:     # a step asked to end: stop at its end
+                if n0 >= ex.stop_request.tick:
+                    raise ex.stop_at_request()
+                k = min(k, ex.stop_request.tick - n0)
             self._prepare(n0, k)
             res.done, res.status, res.observer = 0, 0, 0
             try:
@@ -337,10 +350,15 @@ class Kernel:
                 ex.tick = n0 + done
                 for op, rec in self._record_ops:
                     rec.commit(op.count)
-                last = n0 + done - (0 if res.status and not res.observer else 1)
+                last = res.tick if res.status and not res.observer else n0 + done - 1
                 if last >= n0:
                     self.plan.time.value = (ex.start_ticks + last * ex.step_ticks) / 1e9
             if status == 0:
+                continue
+            if status == REQUEST or (status > 0 and not res.observer):
+                self._flags_to_stepper(self._calls[res.op])
+            if status == REQUEST:
+                ex.requested(self._calls[res.op], res.step_status, res.tick)
                 continue
             if status < 0:
                 raise RuntimeError(f"stewartsim kernel: {_INTERNAL.get(status, status)} "
@@ -350,6 +368,14 @@ class Kernel:
                 raise slave.error("get (recorder)", status,
                                   (ex.start_ticks + res.tick * ex.step_ticks) / 1e9)
             raise ex.fail(self._calls[res.op], status, res.tick)
+
+    def _flags_to_stepper(self, call) -> None:
+        """Copy what the C loop's fmi3DoStep returned into the stepper's ``out``."""
+        out = call.stepper.out if call.kind == "step" else None
+        if out is not None:
+            res = self._result
+            out[1].value, out[2].value = bool(res.terminate), bool(res.early)
+            out[3].value = res.last
 
 
 def compile_execution(execution, lib: ctypes.CDLL | None = None) -> Kernel:

@@ -144,3 +144,35 @@ def test_console_entry_point_runs():
     res = subprocess.run([sys.executable, "-m", "stewartsim.cli", "run", "systems/nowhere"],
                          capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert res.returncode == 2 and "nowhere" in res.stderr
+
+
+def _tank_with_step(folder, step: str):
+    """A copy of systems/tank_simulator's .ssd with baseStepSize ``step`` (FMUs by absolute path)."""
+    text = (ROOT / "systems" / "tank_simulator" / "SystemStructure.ssd").read_text()
+    assert 'baseStepSize="0.001"' in text and 'source="../../fmus/' in text
+    text = text.replace('baseStepSize="0.001"', f'baseStepSize="{step}"')
+    text = text.replace('source="../../fmus/', f'source="{(ROOT / "fmus").as_posix()}/')
+    folder.mkdir()
+    (folder / "SystemStructure.ssd").write_text(text)
+    return folder
+
+
+def test_a_huge_base_step_ends_with_a_message_naming_the_step_not_a_hang(tmp_path):
+    # issue 11: baseStepSize 1e6 hung `stewartsim run` with no output. With the system's
+    # stop time (20 s) the step is longer than the run: bad input, before any FMU is loaded;
+    # with a stop time of one such step, the FMUs refuse the step (Error naming h) and the
+    # run fails at once. The timeout only guards against the hang.
+    system = _tank_with_step(tmp_path / "tank", "1e6")
+    run = [sys.executable, "-m", "stewartsim", "run", str(system), "-q"]
+    res = subprocess.run(run + ["-o", str(tmp_path / "a.csv")], capture_output=True,
+                         text=True, timeout=120, cwd=tmp_path)
+    assert res.returncode == 2, res.stderr
+    assert "communication step 1e+06 s is longer than the run from 0 s to 20 s" in res.stderr
+    assert "Traceback" not in res.stderr
+    res = subprocess.run(run + ["--stop-time", "1e6", "-o", str(tmp_path / "b.csv")],
+                         capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert res.returncode == 1, res.stderr
+    assert "run failed" in res.stderr and "h = 1e+06 s" in res.stderr
+    assert "Traceback" not in res.stderr
+    cols, meta = read_results(tmp_path / "b.csv")
+    assert len(cols["time"]) == 1 and meta["complete"] is False

@@ -186,3 +186,19 @@ def test_metadata_names_the_system_its_parameters_and_checksums():
     with Execution(fk_alone()) as ex:                        # no file behind the system
         assert ex.metadata()["system"]["sha256"] is None
 
+
+
+def test_a_step_longer_than_the_run_or_a_stop_before_the_start_is_said_so():
+    # issue 11: both were reported as "not a whole number of steps"
+    one = System.from_fmus("one", {"traj": "Trajectory"}, step_size=0.1)
+    with Execution(one) as ex:
+        with pytest.raises(ValueError, match=r"communication step 0\.1 s is longer than the "
+                                             r"run from 0 s to 0\.05 s"):
+            ex.setup(stop_time=0.05)
+    with Execution(one) as ex:
+        ex.setup(stop_time=1.0)
+        with pytest.raises(ValueError, match=r"longer than the run from 0 s to 0\.05 s"):
+            ex.run(0.05)
+        with pytest.raises(ValueError, match=r"stop time -0\.05 s is before the start time"):
+            ex.run(-0.05)
+        assert ex.state == "setup" and ex.tick == 0

@@ -4,9 +4,10 @@
  *
  * Calls lifecycle functions in any order, sets random values (NaN, Inf, huge, tiny, random)
  * to random references, steps with odd times and step sizes, and gets every variable.
- * Exit 1 (with a line on stderr) when a Float64 getter returns a non-finite value with
- * OK or Warning, or a call takes more than 1 s; a crash or a hang (alarm, 20 s per call) ends the
- * process abnormally. Prints "calls N" at the end.
+ * Counts the calls that take more than 1 s and the Float64 getter calls that return a
+ * non-finite value with OK or Warning (the first few of each on stderr) and goes on; a
+ * crash or a hang (alarm, 20 s per call) ends the process abnormally. Prints
+ * "calls N slow S nonfinite F" at the end and exits 1 when S or F is not 0.
  */
 #define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>
@@ -76,11 +77,13 @@ static void *sym(const char *name) {
     return f;
 }
 
-static long calls;
+static long calls, slow, nonfinite;
 static double started;
 #define TIMED(expr) (started = now(), calls++, (expr))
 static void check_time(const char *what) {
-    if (now() - started > 1.0) { fprintf(stderr, "%s took %.2f s\n", what, now() - started); exit(1); }
+    double took = now() - started;
+    if (took > 1.0 && slow++ < 5)
+        fprintf(stderr, "%s took %.2f s (call %ld)\n", what, took, calls);
 }
 
 int main(int argc, char **argv) {
@@ -162,9 +165,10 @@ int main(int argc, char **argv) {
             if (status <= 1)
                 for (int k = 0; k < nreal; k++)
                     if (!isfinite(values[k])) {
-                        fprintf(stderr, "get returned %g for value reference %u with status %d "
-                                "after %ld calls\n", values[k], reals[k], status, calls);
-                        return 1;
+                        if (nonfinite++ < 5)
+                            fprintf(stderr, "get returned %g for value reference %u with status "
+                                    "%d (call %ld)\n", values[k], reals[k], status, calls);
+                        break;
                     }
         }
     }
@@ -173,6 +177,6 @@ int main(int argc, char **argv) {
         f(c);
     }
     free(vr); free(type); free(reals); free(values);
-    printf("calls %ld\n", calls);
-    return 0;
+    printf("calls %ld slow %ld nonfinite %ld\n", calls, slow, nonfinite);
+    return slow || nonfinite ? 1 : 0;
 }
