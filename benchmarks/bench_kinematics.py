@@ -3,7 +3,11 @@
 Measured natively (benchmarks/fmu_bench.c steps the FMU's own binary, unpacked from
 fmus/fmi2/<name>.fmu, in a tight loop from C) and, for the kinematics, from fmpy (set
 inputs + doStep through stewartsim.fmi.slave.Slave), so the per-call overhead of the Python
-importer is the difference. ``--peer DIR`` also measures the FMUs of another fmus/ folder
+importer is the difference. A native step is one fmi2SetReal of the driven inputs and one
+fmi2DoStep; ``--get`` adds one fmi2GetReal of every Real output (what a master reading all
+outputs pays), ``--set NAME=VALUE`` sets a parameter of every FMU that has it (e.g.
+``--set screw.lead=0.02``, the tank system's screw coupling, which makes
+ForwardKinematics evaluate the leg twists at every Newton iterate). ``--peer DIR`` also measures the FMUs of another fmus/ folder
 (e.g. a copy of the previous build) in the same run, interleaved, so a before/after ratio
 is taken under the same load. Wall and process CPU time per step (the CPU figure is the
 steadier one on a loaded machine). Prints numbers with the load average; never fails.
@@ -31,7 +35,7 @@ FREQ = 0.5
 W = 2 * np.pi * FREQ
 FMUS = ROOT / "fmus"
 NATIVE = ("ForwardKinematics", "InverseKinematics", "CouplingCompensator",
-          "RspsForwardKinematics", "ActuatorServo", "MotionController")
+          "RspsForwardKinematics", "RspsInverseKinematics", "ActuatorServo", "MotionController")
 THROUGH_FMPY = ("ForwardKinematics", "InverseKinematics")
 
 
@@ -61,7 +65,7 @@ def inputs(md):
     actuator velocities that match its positions, as in a closed loop."""
     name = md.coSimulation.modelIdentifier
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    if name in ("InverseKinematics", "CouplingCompensator"):
+    if name in ("InverseKinematics", "CouplingCompensator", "RspsInverseKinematics"):
         return _pose_inputs(vr)
     if name == "ForwardKinematics":
         legs = [vr[f"actuator[{i}].position"] for i in range(1, 7)]
@@ -100,9 +104,14 @@ def unpack(fmu: Path, workdir: Path, tag: str):
     return target, md
 
 
-def native(exe: Path, lib: Path, md, steps: int) -> float:
+def native(exe: Path, lib: Path, md, steps: int, parameters=(), get=False) -> float:
     vrs, off, amp, phase = inputs(md)
     spec = [f"{r}:{float(o)!r}:{float(a)!r}:{float(p)!r}" for r, o, a, p in zip(vrs, off, amp, phase)]
+    by_name = {v.name: v for v in md.modelVariables}
+    spec += [f"p:{by_name[n].valueReference}={float(x)!r}" for n, x in parameters if n in by_name]
+    if get:
+        spec += [f"g:{v.valueReference}" for v in md.modelVariables
+                 if v.causality == "output" and v.type == "Real"]
     out = subprocess.run([str(exe), str(lib), md.guid, str(steps), repr(H), repr(FREQ), *spec],
                          capture_output=True, text=True, check=True)
     result = json.loads(out.stdout)
@@ -137,22 +146,31 @@ def main(argv=None):
     parser.add_argument("--repeat", type=int, default=3, help="native repetitions (the minimum is shown)")
     parser.add_argument("--peer", type=Path, help="another fmus/ folder measured in the same run")
     parser.add_argument("--only", nargs="*", default=NATIVE, help="FMUs to measure")
+    parser.add_argument("--get", action="store_true",
+                        help="read every Real output after each native step")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="a Real parameter for every FMU that has it (repeatable)")
     args = parser.parse_args(argv)
+    parameters = [(a.split("=", 1)[0], float(a.split("=", 1)[1])) for a in args.set]
+    options = {"parameters": parameters, "get": args.get}
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         exe = harness(work)
         head = f"{'FMU':<20} {'native us/step':>15} {'CPU us/step':>12}"
         if args.peer:
             head += f" {'peer us/step':>13} {'peer CPU':>9} {'peer/this (CPU)':>16}"
+        what = "set + doStep" + (" + get all outputs" if args.get else "")
+        what += "".join(f", {n} = {x:g}" for n, x in parameters)
+        print(f"native step: {what}")
         print(head + f"   ({load()})")
         for name in args.only:
             lib, md = unpack(FMUS / "fmi2" / f"{name}.fmu", work, "this")
             peer = unpack(args.peer / "fmi2" / f"{name}.fmu", work, "peer") if args.peer else None
             this_t, peer_t = [], []
             for _ in range(args.repeat):  # interleaved: both see the same load
-                this_t.append(native(exe, lib, md, args.steps))
+                this_t.append(native(exe, lib, md, args.steps, **options))
                 if peer:
-                    peer_t.append(native(exe, *peer, args.steps))
+                    peer_t.append(native(exe, *peer, args.steps, **options))
             wall, cpu = min(t[0] for t in this_t), min(t[1] for t in this_t)
             line = f"{name:<20} {wall:15.3f} {cpu:12.3f}"
             if peer:

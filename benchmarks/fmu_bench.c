@@ -1,12 +1,20 @@
 /* Native benchmark harness: load an FMI 2.0 co-simulation binary and step it in a tight
  * loop, driving chosen Real inputs with offset + amplitude * sin(2 pi f t), and print the
- * cost of one step (set inputs + fmi2DoStep) in microseconds as one JSON line.
+ * cost of one step (set inputs + fmi2DoStep [+ get outputs]) in microseconds as one JSON
+ * line.
  *
- *   fmu_bench LIBRARY GUID STEPS STEP_SIZE FREQ_HZ VR:OFFSET:AMPLITUDE[:PHASE] ...
+ *   fmu_bench LIBRARY GUID STEPS STEP_SIZE FREQ_HZ SPEC ...
  *
- * (PHASE in rad, default 0: pi/2 with AMPLITUDE * 2 pi FREQ drives a velocity input that
- * matches a position input.) Wall and process CPU time per step are printed. The inputs are tabulated for one period before the timed
- * loop, so the figure is the FMU's (fmi2SetReal + fmi2DoStep), not sin()'s.
+ * with each SPEC one of
+ *   VR:OFFSET:AMPLITUDE[:PHASE]  a Real input (PHASE in rad, default 0: pi/2 with
+ *                                AMPLITUDE * 2 pi FREQ drives a velocity input that matches
+ *                                a position input)
+ *   p:VR=VALUE                   a Real parameter set in initialisation mode
+ *   g:VR                         a Real output read with one fmi2GetReal after every DoStep,
+ *                                as a master reads what it connects
+ * Wall and process CPU time per step are printed. The inputs are tabulated for one period
+ * before the timed loop, so the figure is the FMU's (fmi2SetReal + fmi2DoStep
+ * [+ fmi2GetReal]), not sin()'s.
  *
  * Run by benchmarks/bench_kinematics.py, which compares it with stepping the same FMU
  * from fmpy in the same script.
@@ -63,22 +71,32 @@ int main(int argc, char **argv) {
     LOAD(fmi2EnterInitializationMode)
     LOAD(fmi2ExitInitializationMode)
     LOAD(fmi2SetReal)
+    LOAD(fmi2GetReal)
     LOAD(fmi2DoStep)
     LOAD(fmi2FreeInstance)
 
     long steps = atol(argv[3]);
     double h = atof(argv[4]), freq = atof(argv[5]);
-    int n = 0;
-    fmi2ValueReference vr[MAX_INPUTS];
-    double offset[MAX_INPUTS], amplitude[MAX_INPUTS], phase[MAX_INPUTS];
-    for (int k = 6; k < argc && n < MAX_INPUTS; k++, n++) {
+    int n = 0, n_par = 0, n_out = 0;
+    fmi2ValueReference vr[MAX_INPUTS], par_vr[MAX_INPUTS], out_vr[MAX_INPUTS];
+    double offset[MAX_INPUTS], amplitude[MAX_INPUTS], phase[MAX_INPUTS], par[MAX_INPUTS];
+    double out[MAX_INPUTS];
+    for (int k = 6; k < argc; k++) {
         unsigned int r;
-        phase[n] = 0;
-        if (sscanf(argv[k], "%u:%lf:%lf:%lf", &r, &offset[n], &amplitude[n], &phase[n]) < 3) {
-            fprintf(stderr, "bad input spec %s (want VR:OFFSET:AMPLITUDE)\n", argv[k]);
+        if (n < MAX_INPUTS) phase[n] = 0;
+        if (argv[k][0] == 'p' && n_par < MAX_INPUTS &&
+            sscanf(argv[k], "p:%u=%lf", &r, &par[n_par]) == 2) {
+            par_vr[n_par++] = r;
+        } else if (argv[k][0] == 'g' && n_out < MAX_INPUTS && sscanf(argv[k], "g:%u", &r) == 1) {
+            out_vr[n_out++] = r;
+        } else if (n < MAX_INPUTS &&
+                   sscanf(argv[k], "%u:%lf:%lf:%lf", &r, &offset[n], &amplitude[n], &phase[n]) >= 3) {
+            vr[n++] = r;
+        } else {
+            fprintf(stderr, "bad spec %s (want VR:OFFSET:AMPLITUDE[:PHASE], p:VR=VALUE or g:VR; "
+                    "at most %d of each)\n", argv[k], MAX_INPUTS);
             return 2;
         }
-        vr[n] = r;
     }
     fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
     fmi2Component c = fmi2Instantiate("bench", fmi2CoSimulation, argv[2], "", &callbacks,
@@ -86,6 +104,7 @@ int main(int argc, char **argv) {
     if (!c) return 1;
     if (fmi2SetupExperiment(c, fmi2False, 0, 0, fmi2False, 0) > fmi2Warning ||
         fmi2EnterInitializationMode(c) > fmi2Warning ||
+        (n_par > 0 && fmi2SetReal(c, par_vr, n_par, par) > fmi2Warning) ||
         fmi2ExitInitializationMode(c) > fmi2Warning)
         return 1;
     /* the inputs of one period (or of every step), tabulated so that the timed loop
@@ -106,6 +125,7 @@ int main(int argc, char **argv) {
         double t = k * h;
         fmi2SetReal(c, vr, n, &table[(k % period) * n]);
         if (fmi2DoStep(c, t, h, fmi2True) > fmi2Warning) failures++;
+        if (n_out > 0 && fmi2GetReal(c, out_vr, n_out, out) > fmi2Warning) failures++;
     }
     double elapsed = now() - t0, cpu_elapsed = cpu() - c0;
     fmi2FreeInstance(c);

@@ -19,7 +19,11 @@
  *
  * servo.mode = 1, force-driven axis:
  *
- *   M ddq + Fv dq + d(dq) + Fc(dq) = F = g_tau u
+ *   M ddq + Fv dq + d(dq) + Fc(dq) = F + Fd,  F = g_tau u
+ *
+ * Fd is the additive disturbance force disturbance[i].force (an input, default 0), which acts
+ * in mode 0 too: on the friction side with the offset, F0 - Fd (side_force below), so the
+ * servo rejects it through its stiffness as it does F0.
  *
  * The effects, every one off by default (README.md):
  *
@@ -31,10 +35,13 @@
  *   load position = play operator of width b of the axis position q
  *   inelastic end stops at servo.stroke_min and servo.stroke_max
  *
- * RK4 with the fixed step solver.step. A step is cut where the right-hand side changes its
- * smooth piece (the delayed command switches, the velocity reference enters or leaves its
- * saturation, the velocity passes 0 with friction or viscous asymmetry on, the axis reaches an
- * end stop), so none of them costs the method its order.
+ * RK4 with the fixed step solver.step, at most MAX_SOLVER_STEPS of them per DoStep (a longer
+ * communication step is an error before any is taken, so every call does bounded work). A
+ * step is cut where the right-hand side changes its smooth piece (the delayed command
+ * switches, the velocity reference enters or leaves its saturation, the velocity passes 0
+ * with friction or viscous asymmetry on, the axis reaches an end stop), so none of them costs
+ * the method its order; the cuts of one step are bounded too (16 events, each found by a
+ * bisection to 1e-15 of the step).
  */
 #include "fmi_common.h"
 
@@ -45,6 +52,12 @@
  * variables.toml: delay.stamp has SLOTS elements and delay.buffer N_ACT * SLOTS */
 
 enum { MODE_SERVO = 0, MODE_FORCE = 1 };
+
+/* The shortest solver.step, the `min` of variables.toml, and the most RK4 steps one DoStep may
+ * take, as the description of solver.step states (tests/components/test_actuator_servo.py keeps
+ * both in step with the model description). */
+#define MIN_SOLVER_STEP 1e-7
+#define MAX_SOLVER_STEPS 100000
 
 #define BUFFER(i, slot) M(delay_buffer[(i) * SLOTS + (slot)])
 
@@ -117,6 +130,13 @@ typedef struct {
     int stop;       /* +1 / -1 past stroke_max / stroke_min */
 } Piece;
 
+/* The force on the friction side of axis i besides the friction: the offset F0 less the
+ * additive disturbance Fd (the input disturbance[i].force, held over the step), so that
+ * M ddq + ... + F0 = F + Fd. With Fd = 0 it is F0 itself, bit for bit. */
+static double side_force(const ModelInstance *comp, int i) {
+    return M(offset_force[i]) - M(disturbance_force[i]);
+}
+
 /* ddq of axis i with command c (r or u) at (q, v), on the piece p of the right-hand side (a
  * step integrates one piece, extended smoothly past its border, and is cut where it leaves). */
 static double acceleration_in(const ModelInstance *comp, int i, const Piece *p, double c,
@@ -124,11 +144,11 @@ static double acceleration_in(const ModelInstance *comp, int i, const Piece *p, 
     const double a0 = M(mode) == MODE_FORCE ? (M(drive_gain) * c - M(viscous) * v) / M(mass)
                                             : servo_law(comp, p->saturation, c, q, v);
     if (!kinked_at_rest(comp, i)) /* then delta_positive = delta_negative */
-        return a0 - (M(viscous_pos[i]) * v + M(offset_force[i])) / M(mass);
+        return a0 - (M(viscous_pos[i]) * v + side_force(comp, i)) / M(mass);
     if (p->direction == 0) return 0; /* stuck: friction holds the axis */
     const double dFv = p->direction > 0 ? M(viscous_pos[i]) : M(viscous_neg[i]);
     const double Fc = p->direction > 0 ? M(coulomb_pos[i]) : -M(coulomb_neg[i]);
-    return a0 - (dFv * v + M(offset_force[i]) + Fc) / M(mass);
+    return a0 - (dFv * v + side_force(comp, i) + Fc) / M(mass);
 }
 
 /* The piece of the state (q, v). At rest the friction holds the other forces Fo up to its
@@ -141,8 +161,8 @@ static Piece piece_of(const ModelInstance *comp, int i, double c, double q, doub
         return p;
     }
     const double Fo = M(mode) == MODE_FORCE
-                          ? M(drive_gain) * c - M(offset_force[i])
-                          : M(mass) * servo_law(comp, p.saturation, c, q, 0) - M(offset_force[i]);
+                          ? M(drive_gain) * c - side_force(comp, i)
+                          : M(mass) * servo_law(comp, p.saturation, c, q, 0) - side_force(comp, i);
     p.direction = Fo > M(coulomb_pos[i]) ? 1 : Fo < -M(coulomb_neg[i]) ? -1 : 0; /* 0 N without */
     return p;
 }
@@ -271,7 +291,7 @@ static int plain_saturation(const ServoConstants *s, double r, double q) {
 }
 
 /* acceleration_in in servo mode without a kink at rest (dFv = viscous[i].delta_positive,
- * F0 = offset[i].force). */
+ * F0 = side_force: offset[i].force - disturbance[i].force). */
 static double plain_acceleration(const ServoConstants *s, int saturation, double dFv, double F0,
                                  double mass, double c, double q, double v) {
     const double drive = saturation ? saturation * s->limit : s->wn2 * (c - q);
@@ -288,7 +308,7 @@ static bool advance_plain(const ModelInstance *comp, const ServoConstants *s, in
                           double dt, double *q, double *v) {
     const double q0 = *q, v0 = *v;
     if (!(q0 < s->smax && q0 > s->smin)) return false;
-    const double dFv = M(viscous_pos[i]), F0 = M(offset_force[i]), mass = M(mass);
+    const double dFv = M(viscous_pos[i]), F0 = side_force(comp, i), mass = M(mass);
     const int sat = plain_saturation(s, c, q0);
 #define ACC(qq, vv) plain_acceleration(s, sat, dFv, F0, mass, c, qq, vv)
     const double k1q = v0, k1v = ACC(q0, v0);
@@ -394,6 +414,7 @@ static Status check_parameters(ModelInstance *comp) {
     check_nonnegative(comp, &status, "axis.viscous", M(viscous));
     check_positive(comp, &status, "drive.gain", M(drive_gain));
     check_positive(comp, &status, "solver.step", M(step));
+    check_minimum(comp, &status, "solver.step", M(step), MIN_SOLVER_STEP, "s");
     check_nonnegative(comp, &status, "servo.feedforward", M(feedforward));
     if (isfinite(M(stroke_min)) && isfinite(M(stroke_max)) && !(M(stroke_min) < M(stroke_max)))
         status = log_status(comp, STATUS_ERROR,
@@ -460,9 +481,14 @@ static double fastest_rate(const ModelInstance *comp, int i) {
     return M(wn) * larger(1, 2 * M(zeta)) + dFv / M(mass);
 }
 
-/* The number of solver steps in the communication step h, or an error. */
-static Status check_step(ModelInstance *comp, double h, long *n) {
+/* The number of solver steps in the communication step h (at most MAX_SOLVER_STEPS, so a
+ * DoStep does bounded work), or an error before any of them is taken. */
+static Status check_step(ModelInstance *comp, double t, double h, long *n) {
     const double ratio = h / M(step);
+    *n = 0;
+    Status status = check_work(comp, t, h, round(ratio), MAX_SOLVER_STEPS, "solver steps",
+                               "solver.step", M(step));
+    if (status > STATUS_WARNING) return status;
     *n = lround(ratio);
     if (*n < 1 || fabs(ratio - (double)*n) > 1e-9 * (double)*n)
         return log_status(comp, STATUS_ERROR,
@@ -501,7 +527,7 @@ Status model_initialize(ModelInstance *comp) {
          * force-driven axis where it was put */
         M(x[i]) = M(mode) == MODE_FORCE
                       ? M(start_position[i])
-                      : clip(r - M(offset_force[i]) / (M(mass) * M(wn) * M(wn)), M(stroke_min),
+                      : clip(r - side_force(comp, i) / (M(mass) * M(wn) * M(wn)), M(stroke_min),
                              M(stroke_max));
         M(v[i]) = 0;
         M(load[i]) = M(x[i]);
@@ -512,7 +538,7 @@ Status model_initialize(ModelInstance *comp) {
 
 Status model_do_step(ModelInstance *comp, double t, double h) {
     long n;
-    Status status = check_step(comp, h, &n);
+    Status status = check_step(comp, t, h, &n);
     if (status > STATUS_WARNING) return status;
     push_commands(comp, t);
     const double dt = h / (double)n, tol = 1e-6 * dt;

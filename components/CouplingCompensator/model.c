@@ -66,9 +66,9 @@ static Status calculate(ModelInstance *comp, bool initial) {
     const double pose[6] = {M(pose_x), M(pose_y), M(pose_z), M(pose_roll), M(pose_pitch), M(pose_yaw)};
     const double rate[6] = {M(rate_x), M(rate_y), M(rate_z), M(rate_roll), M(rate_pitch), M(rate_yaw)};
     Rotation rot;
-    Leg legs[N_LEGS];
+    LegState legs[N_LEGS];
     rotation_frame(&pose[3], &rot);
-    int bad = platform_legs_at(&ph->p, pose, &rot, legs, true);
+    int bad = platform_legs_state(&ph->p, pose, &rot, legs, true);
     if (bad)
         return log_status(comp, STATUS_ERROR,
                           "t = %g s: the commanded pose [%g %g %g m, %g %g %g rad] puts leg %d "
@@ -79,7 +79,7 @@ static Status calculate(ModelInstance *comp, bool initial) {
     /* eq. 19: omega_si, the derivative of psi_i along the pose rates (one pass per leg) */
     LegGradient grad[N_LEGS];
     double w[3], omega[N_LEGS];
-    platform_gradients(&ph->p, &rot, legs, true, grad);
+    platform_state_gradients(&ph->p, legs, true, grad);
     rotation_omega(&rot, &rate[3], w);
     for (int i = 0; i < N_LEGS; i++) {
         const LegGradient *d = &grad[i];

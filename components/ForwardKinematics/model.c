@@ -34,35 +34,41 @@ static void write_pose(ModelInstance *comp, const double pose[6], const double r
     M(rate_roll) = rate[3]; M(rate_pitch) = rate[4]; M(rate_yaw) = rate[5];
 }
 
-/* Leg residuals at `pose` (and the legs, the rotation): 0, or platform_legs' code */
+/* Leg residuals at `pose` (and the legs, the rotation): 0, or platform_legs' code. With
+ * c == 0 the twist does not enter the residual (c (psi - psi_home) is +-0 exactly) and is
+ * left to the caller, for the legs at the solution only. */
 static int residuals(ModelInstance *comp, const PlatformHome *ph, double c, const double pose[6],
-                     Rotation *rot, Leg legs[N_LEGS], double r[N_LEGS], double *worst_r) {
+                     Rotation *rot, LegState legs[N_LEGS], double r[N_LEGS], double *worst_r) {
     rotation_frame(&pose[3], rot);
-    int bad = platform_legs_at(&ph->p, pose, rot, legs, true);
+    const bool twist = c != 0;
+    int bad = platform_legs_state(&ph->p, pose, rot, legs, twist);
     if (bad) return bad;
-    *worst_r = 0;
+    double worst = 0;
     for (int i = 0; i < N_LEGS; i++) {
-        r[i] = legs[i].length - c * (legs[i].psi - ph->home_psi[i]) - ph->home_length[i] -
-               M(actuator_position[i]);
+        double l = legs[i].length;
+        if (twist) l -= c * (legs[i].psi - ph->home_psi[i]);
+        r[i] = l - ph->home_length[i] - M(actuator_position[i]);
         double e = fabs(r[i]);
-        if (e > *worst_r) *worst_r = e;  /* fmax(worst_r, e) without the libm call */
+        if (e > worst) worst = e;  /* fmax(worst, e) without the libm call */
     }
+    *worst_r = worst;
     return 0;
 }
 
-/* J = d|L|/dpose - c dpsi/dpose at the legs, factorised in place; false when singular */
-static bool factorise(const PlatformHome *ph, const Rotation *rot, const Leg legs[N_LEGS],
+/* J = d|L|/dpose - c dpsi/dpose at the legs (one pass per leg), factorised in place;
+ * false when singular */
+static bool factorise(const PlatformHome *ph, const Rotation *rot, const LegState legs[N_LEGS],
                       double c, double J[N_LEGS][6], int piv[6]) {
-    LegGradient grad[N_LEGS];
-    platform_gradients(&ph->p, rot, legs, true, grad);
-    platform_jacobian_rows(rot, grad, c, J);
+    platform_jacobian_at(&ph->p, rot, legs, c, J);
     return lu6(J, piv);
 }
 
 static Status solve(ModelInstance *comp, const PlatformHome *ph, double h) {
     const double c = M(screw_hand) * M(screw_lead) / TWO_PI;
+    const double tolerance = M(tolerance);
+    const int max_iterations = M(max_iterations);
     Rotation rot;
-    Leg legs[N_LEGS];
+    LegState legs[N_LEGS];
     double pose[6], start[6], r[N_LEGS], J[N_LEGS][6], dx[6];
     int piv[6];
     bool factorised = false;  /* J holds the factors of the last Newton iterate */
@@ -80,7 +86,7 @@ static Status solve(ModelInstance *comp, const PlatformHome *ph, double h) {
     for (;;) {
         bad = residuals(comp, ph, c, pose, &rot, legs, r, &worst_r);
         if (bad) break;
-        if (worst_r < M(tolerance) || it >= M(max_iterations)) break;
+        if (worst_r < tolerance || it >= max_iterations) break;
         it++;
         factorised = factorise(ph, &rot, legs, c, J, piv);
         if (!factorised) {
@@ -134,6 +140,7 @@ static Status solve(ModelInstance *comp, const PlatformHome *ph, double h) {
         return log_status(comp, STATUS_DISCARD, "t = %g s: the platform is at a singular pose",
                           comp->time);
     write_pose(comp, pose, rate);
+    if (c == 0) platform_twists(&ph->p, legs);  /* the twist outputs at the solution */
     for (int i = 0; i < N_LEGS; i++) {
         M(leg_twist[i]) = legs[i].psi;
         M(leg_length[i]) = legs[i].length;

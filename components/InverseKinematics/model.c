@@ -18,14 +18,14 @@ static Status calculate(ModelInstance *comp, const PlatformHome *ph) {
     const double pose[6] = {M(pose_x), M(pose_y), M(pose_z), M(pose_roll), M(pose_pitch), M(pose_yaw)};
     const double rate[6] = {M(rate_x), M(rate_y), M(rate_z), M(rate_roll), M(rate_pitch), M(rate_yaw)};
     Rotation rot;
-    Leg legs[N_LEGS];
+    LegState legs[N_LEGS];
     rotation_frame(&pose[3], &rot);
-    int bad = platform_legs_at(&ph->p, pose, &rot, legs, false);
+    int bad = platform_legs_state(&ph->p, pose, &rot, legs, false);
     if (bad)
         return log_status(comp, STATUS_ERROR, "pose puts leg %d through its own joint", bad);
     LegGradient grad[N_LEGS];
     double omega[3];
-    platform_gradients(&ph->p, &rot, legs, false, grad);
+    platform_state_gradients(&ph->p, legs, false, grad);
     rotation_omega(&rot, &rate[3], omega);
     for (int i = 0; i < N_LEGS; i++) {
         const LegGradient *d = &grad[i];

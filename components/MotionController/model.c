@@ -9,7 +9,9 @@
  *   y_k   = x_(k-N), w_k = v_(k-N)                                       delay
  *   q_ref = round(y_k P) / P            (y_k when P = 0)                 quantisation
  *   qf_k  = b0 q_k + (1 - b0) q_(k-1),  dq_k = (qf_k - qf_(k-1)) / Ts    velocity estimate
- *   u_k   = sat(kp kv (q_ref - q_k) - kv dq_k, u_sat)                    cascade (mode 1)
+ *   u_k   = sat(kp kv (q_ref - q_k) - kv dq_k + ud_k, u_sat)             cascade (mode 1)
+ *
+ * with ud_k the additive drive disturbance disturbance[i].drive at the sample (default 0).
  *
  * v*(e) is the largest velocity from which the shaper can still stop exactly at the
  * target with decelerations of a_max Ts per sample (stop_velocity below), so a reachable
@@ -24,7 +26,9 @@
  * buffer holds the unquantised x and the quantiser acts on the delayed value.
  *
  * DoStep(t, h) processes every sample with t_k in [t, t + h) in order, with the inputs set
- * before the call; between samples the outputs hold. See README.md.
+ * before the call; between samples the outputs hold. A step over more than MAX_SAMPLES
+ * samples is an error before any of them is processed, so every call does bounded work.
+ * See README.md.
  */
 #include "fmi_common.h"
 
@@ -36,6 +40,13 @@
  * N_LEGS * DELAY_MAX slots. */
 /* A sample instant within this fraction of Ts before t + h belongs to the next step. */
 #define SAMPLE_TOLERANCE 1e-6
+/* The shortest controller.period, the `min` of variables.toml: a 1 MHz control loop. The
+ * most samples one DoStep may process, as the description of controller.period states
+ * (tests/components/test_motion_controller.py keeps both in step with the model description). */
+#define MIN_PERIOD 1e-6
+#define MAX_SAMPLES 100000
+/* sample.next is a Float64 holding an integer: exact below 2^53. */
+#define COUNTER_LIMIT 9007199254740992.0
 
 static double clamp(double value, double lo, double hi) {
     return value < lo ? lo : value > hi ? hi : value;
@@ -122,7 +133,9 @@ static void command(ModelInstance *comp, int i, double y, double w, double q, do
     M(feedback_velocity[i]) = dq;
     if (M(mode) == 1) {
         const double q_ref = M(command_position[i]);
-        const double u = M(kp) * M(kv) * (q_ref - q) - M(kv) * dq;
+        const double law = M(kp) * M(kv) * (q_ref - q) - M(kv) * dq;
+        const double ud = M(disturbance_drive[i]);
+        const double u = ud == 0 ? law : law + ud; /* not -0.0 + 0.0 = +0.0: bit-identical */
         M(command_drive[i]) = clamp(u, -M(u_sat), M(u_sat));
         M(saturated[i]) = fabs(u) > M(u_sat);
     } else {
@@ -165,6 +178,7 @@ static void sample(ModelInstance *comp) {
 static Status check_parameters(ModelInstance *comp) {
     Status status = STATUS_OK;
     check_positive(comp, &status, "controller.period", M(Ts));
+    check_minimum(comp, &status, "controller.period", M(Ts), MIN_PERIOD, "s");
     check_positive(comp, &status, "limit.velocity", M(v_max));
     check_positive(comp, &status, "limit.acceleration", M(a_max));
     check_finite(comp, &status, "limit.stroke_min", M(stroke_min));
@@ -237,11 +251,19 @@ Status model_initialize(ModelInstance *comp) {
 }
 
 Status model_do_step(ModelInstance *comp, double t, double h) {
-    /* Samples k with t_k = startTime + k Ts in [t, t + h): k < k_end. The counter, not
-     * the time, says which sample comes next, so none is lost or repeated. */
-    const double k_end = ceil((t + h - comp->startTime) / M(Ts) - SAMPLE_TOLERANCE);
-    const double count = k_end - M(sample_next);
-    Status status = STATUS_OK;
+    /* Samples k with t_k = startTime + k Ts in [t, t + h): k < k_end. An integer counter,
+     * not the time, says which sample comes next, so none is lost or repeated. At most
+     * MAX_SAMPLES of them per call, checked before the first is processed. */
+    const double end = ceil((t + h - comp->startTime) / M(Ts) - SAMPLE_TOLERANCE);
+    const double count = end - M(sample_next);
+    Status status = check_work(comp, t, h, count, MAX_SAMPLES, "samples", "controller.period",
+                               M(Ts));
+    if (status > STATUS_WARNING) return status;
+    if (!(end < COUNTER_LIMIT))
+        return log_status(comp, STATUS_ERROR, "DoStep(t = %.17g s, h = %g s) reaches sample "
+                          "%.17g of controller.period = %g s, past the 2^53 the sample counter "
+                          "holds exactly", t, h, end, M(Ts));
+    const int64_t first = (int64_t)M(sample_next), k_end = (int64_t)end;
     if (M(mode) == 1 && count > 1 && !M(warned_held_feedback)) {
         log_warning(comp, "t = %g s: a step of %g s covers %.0f samples of controller.period = "
                     "%g s; the closed loop holds the feedback over them (step at Ts or less)",
@@ -249,6 +271,7 @@ Status model_do_step(ModelInstance *comp, double t, double h) {
         M(warned_held_feedback) = true;
         status = STATUS_WARNING;
     }
-    for (; M(sample_next) < k_end; M(sample_next) += 1) sample(comp);
+    for (int64_t k = first; k < k_end; k++) sample(comp);
+    if (k_end > first) M(sample_next) = (double)k_end;
     return status;
 }

@@ -83,14 +83,16 @@ static void filter_steady(const Filter *f, double *x, double u) {
 }
 
 /* E = exp(Mh) for the n x n matrix Mh: scaling until the norm is below 1/2, Taylor series to
- * rounding, squaring back. */
-static void expm(int n, double Mh[NM][NM], double E[NM][NM]) {
+ * rounding, squaring back. A finite norm (< 2^1024) needs at most 1025 halvings, so the work
+ * is bounded; false, E untouched, when the norm is not finite (the halving would not end). */
+static bool expm(int n, double Mh[NM][NM], double E[NM][NM]) {
     double norm = 0;
     for (int i = 0; i < n; i++) {
         double row = 0;
         for (int j = 0; j < n; j++) row += fabs(Mh[i][j]);
         norm = fmax(norm, row);
     }
+    if (!isfinite(norm)) return false;
     int squarings = 0;
     while (norm > 0.5) {
         norm *= 0.5;
@@ -129,21 +131,24 @@ static void expm(int n, double Mh[NM][NM], double E[NM][NM]) {
         for (int i = 0; i < n; i++)
             for (int j = 0; j < n; j++) E[i][j] = next[i][j];
     }
+    return true;
 }
 
 /* Phi (row-major, N_STATES x N_STATES) and Gamma (N_STATES) of the exact step of length h
- * with the input held: [[Phi, Gamma], [0, 1]] = exp([[A, B], [0, 0]] h). */
-static void discretise(const Filter *f, double h, double *phi, double *gamma) {
+ * with the input held: [[Phi, Gamma], [0, 1]] = exp([[A, B], [0, 0]] h); false, Phi and Gamma
+ * untouched, when A h overflows. */
+static bool discretise(const Filter *f, double h, double *phi, double *gamma) {
     const int n = f->n;
     double Mh[NM][NM] = {{0}}, E[NM][NM];
     for (int i = 0; i + 1 < n; i++) Mh[i][i + 1] = h;
     for (int j = 0; j < n; j++) Mh[n - 1][j] = -f->a[j] * h;
     Mh[n - 1][n] = h; /* B = e_n */
-    expm(n + 1, Mh, E);
+    if (!expm(n + 1, Mh, E)) return false;
     for (int i = 0; i < N_STATES; i++) {
         gamma[i] = i < n ? E[i][n] : 0;
         for (int j = 0; j < N_STATES; j++) phi[i * N_STATES + j] = i < n && j < n ? E[i][j] : 0;
     }
+    return true;
 }
 
 /* x <- Phi x + Gamma u. */
@@ -190,6 +195,12 @@ static double *state_of(ModelInstance *comp, int ch) {
     return states[ch];
 }
 
+static const char *channel_name(int ch) {
+    static const char *names[N_CHANNELS] = {"x", "y", "z", "roll", "pitch", "yaw", "tilt roll",
+                                            "tilt pitch"};
+    return names[ch];
+}
+
 static Status check_parameters(ModelInstance *comp) {
     Status status = STATUS_OK;
     char name[48];
@@ -227,6 +238,18 @@ static Status check_parameters(ModelInstance *comp) {
     check_finite(comp, &status, "head.y", M(head_y));
     check_finite(comp, &status, "head.z", M(head_z));
     check_positive(comp, &status, "gravity", M(gravity));
+    if (status > STATUS_WARNING) return status;
+    for (int ch = 0; ch < N_CHANNELS; ch++) {
+        const Filter f = filter_of(comp, ch);
+        bool finite = true;
+        for (int j = 0; j < f.n; j++) finite = finite && isfinite(f.a[j]) && isfinite(f.b[j]);
+        if (!finite)
+            status = worst(status, log_status(comp, STATUS_ERROR,
+                                              "parameters of the %s filter overflow its "
+                                              "coefficients (denominator %g, %g, %g): its "
+                                              "frequency or break frequency is too large",
+                                              channel_name(ch), f.a[0], f.a[1], f.a[2]));
+    }
     return status;
 }
 
@@ -391,7 +414,21 @@ Status model_initialize(ModelInstance *comp) {
 }
 
 Status model_do_step(ModelInstance *comp, double t, double h) {
-    (void)t;
+    /* a new step size: every filter discretised first, so an overflow stops the step before
+     * any state moves (discrete.step = 0 then forces the discretisation again) */
+    if (h != M(discrete_step))
+        for (int ch = 0; ch < N_CHANNELS; ch++) {
+            const Filter f = filter_of(comp, ch);
+            if (!discretise(&f, h, &M(discrete_phi[ch * N_STATES * N_STATES]),
+                            &M(discrete_gamma[ch * N_STATES]))) {
+                M(discrete_step) = 0;
+                return log_status(comp, STATUS_ERROR,
+                                  "DoStep(t = %.17g s, h = %g s): the %s filter's A h overflows "
+                                  "(its denominator coefficients %g, %g, %g times h): step by "
+                                  "less", t, h, channel_name(ch), f.a[0], f.a[1], f.a[2]);
+            }
+        }
+    M(discrete_step) = h;
     const double w[3] = {M(omega_x), M(omega_y), M(omega_z)};
     const double alpha[3] = {(w[0] - M(previous_omega_x)) / h, (w[1] - M(previous_omega_y)) / h,
                              (w[2] - M(previous_omega_z)) / h};
@@ -401,15 +438,11 @@ Status model_do_step(ModelInstance *comp, double t, double h) {
     double u[3], ws[3], in[N_CHANNELS];
     references(comp, alpha, u, ws);
     channel_inputs(comp, u, ws, M(pose_roll), M(pose_pitch), M(pose_yaw), in);
-    const bool fresh = h != M(discrete_step);
     for (int ch = 0; ch < N_CHANNELS; ch++) {
         const Filter f = filter_of(comp, ch);
-        double *phi = &M(discrete_phi[ch * N_STATES * N_STATES]);
-        double *gamma = &M(discrete_gamma[ch * N_STATES]);
-        if (fresh) discretise(&f, h, phi, gamma);
-        filter_step(&f, phi, gamma, state_of(comp, ch), in[ch]);
+        filter_step(&f, &M(discrete_phi[ch * N_STATES * N_STATES]),
+                    &M(discrete_gamma[ch * N_STATES]), state_of(comp, ch), in[ch]);
     }
-    M(discrete_step) = h;
     calculate_outputs(comp, in, h);
     return STATUS_OK;
 }

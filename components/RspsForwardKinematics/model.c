@@ -50,11 +50,11 @@ static Status check_inputs(ModelInstance *comp) {
 }
 
 /* Stroke of the input lengths: reported, never clipped. */
-static Status report_stroke(ModelInstance *comp, const RspsGeometry *g) {
-    double home[N_LEGS];
-    if (!rsps_neutral_lengths(g, home))
+static Status report_stroke(ModelInstance *comp, const RspsHome *rh) {
+    if (!rh->neutral_ok)
         return log_status(comp, STATUS_ERROR, "geometry: a leg has zero length at the neutral "
                           "pose");
+    const double *home = rh->neutral_length;
     int violations = 0;
     for (int i = 0; i < N_LEGS; i++) {
         double q = M(leg_length[i]) - home[i];
@@ -74,10 +74,11 @@ static Status report_stroke(ModelInstance *comp, const RspsGeometry *g) {
     return status;
 }
 
-static Status solve(ModelInstance *comp, const RspsGeometry *g, bool cold) {
+static Status solve(ModelInstance *comp, const RspsHome *rh, bool cold) {
+    const RspsGeometry *g = &rh->g;
     Status status = check_inputs(comp);
     if (status > STATUS_WARNING) return status;
-    status = report_stroke(comp, g);
+    status = report_stroke(comp, rh);
     if (status > STATUS_WARNING) return status;
 
     double pose[6] = {M(pose_x), M(pose_y), M(pose_z), M(pose_roll), M(pose_pitch),
@@ -128,14 +129,13 @@ static Status solve(ModelInstance *comp, const RspsGeometry *g, bool cold) {
                           M(hinge_angle[5]));
     }
 
-    /* pose rates at the solution: J dpose/dt = dl/dt - diag(dl_i/dtheta_Bi) dtheta_B/dt */
-    RspsLeg legs[N_LEGS];
-    double J[N_LEGS][6], h[N_LEGS], b[N_LEGS], rate[6];
-    rsps_legs(g, pose, M(hinge_angle), legs);
-    rsps_pose_jacobian(g, pose, legs, J);
-    rsps_hinge_jacobian(g, M(hinge_angle), legs, h);
+    /* pose rates at the solution: J dpose/dt = dl/dt - diag(dl_i/dtheta_Bi) dtheta_B/dt,
+     * with the legs, J and the hinge points of the solve (a converged solve has them) */
+    double h[N_LEGS], b[N_LEGS], rate[6];
+    rsps_hinge_jacobian_at(info.B, info.legs, h);
     for (int i = 0; i < N_LEGS; i++) b[i] = M(leg_velocity[i]) - h[i] * M(hinge_rate[i]);
-    if (!solve6(J, b, rate)) {
+    if (info.at_solution) lu6_solve(info.LU, info.piv, b, rate);
+    if (!info.at_solution) {
         M(converged) = false;
         return log_status(comp, STATUS_DISCARD, "t = %g s: the platform is at a singular pose "
                           "(pose rates undetermined); keeping the last good pose", comp->time);
@@ -174,13 +174,11 @@ Status model_initialize(ModelInstance *comp) {
                           "legs cannot hold the platform", M(r_B), M(r_A), M(alpha), M(beta),
                           M(neutral_height), cond);
     /* no previous pose yet: always a cold start */
-    return solve(comp, &g, true);
+    return solve(comp, rsps_geometry_home(comp), true);
 }
 
 Status model_do_step(ModelInstance *comp, double t, double h) {
     (void)t;
     (void)h;
-    RspsGeometry g;
-    rsps_geometry(comp, &g);
-    return solve(comp, &g, M(cold_start));
+    return solve(comp, rsps_geometry_home(comp), M(cold_start));
 }

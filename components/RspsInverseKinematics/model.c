@@ -15,12 +15,13 @@
 #include "fmi_common.h"
 #include "rsps.h"
 
-static Status calculate(ModelInstance *comp, const RspsGeometry *g) {
+static Status calculate(ModelInstance *comp, const RspsHome *rh) {
+    const RspsGeometry *g = &rh->g;
     const double pose[6] = {M(pose_x), M(pose_y), M(pose_z), M(pose_roll), M(pose_pitch),
                             M(pose_yaw)};
     const double rate[6] = {M(rate_x), M(rate_y), M(rate_z), M(rate_roll), M(rate_pitch),
                             M(rate_yaw)};
-    double theta[N_LEGS], theta_rate[N_LEGS], home[N_LEGS], gap = 0;
+    double theta[N_LEGS], theta_rate[N_LEGS], gap = 0;
     RspsLeg legs[N_LEGS];
 
     /* rail order checked on the deviations alone (yaw = 0), as stewartsim.kinematics.rsps does */
@@ -36,14 +37,16 @@ static Status calculate(ModelInstance *comp, const RspsGeometry *g) {
 
     rsps_hinge_angles(g, pose[5], M(deviation), theta);
     rsps_hinge_rates(g, rate[5], M(deviation_rate), theta_rate);
-    int bad = rsps_legs(g, pose, theta, legs);
+    double dl[N_LEGS];
+    int bad = rsps_legs_and_rates(g, pose, theta, rate, theta_rate, legs, dl);
     if (bad)
         return log_status(comp, STATUS_ERROR, "t = %g s: the pose puts platform joint %d on "
                           "its hinge (leg %d of zero length)", comp->time, bad, bad);
-    if (!rsps_neutral_lengths(g, home))
+    if (!rh->neutral_ok)
         return log_status(comp, STATUS_ERROR, "geometry: a leg has zero length at the neutral "
                           "pose");
-    rsps_leg_rates(g, pose, theta, legs, rate, theta_rate, M(leg_velocity));
+    const double *home = rh->neutral_length;
+    for (int i = 0; i < N_LEGS; i++) M(leg_velocity[i]) = dl[i];
 
     int violations = 0;
     for (int i = 0; i < N_LEGS; i++) {
@@ -72,13 +75,11 @@ Status model_initialize(ModelInstance *comp) {
     Status status = rsps_geometry_from_model(comp, &g);
     check_stroke_mode(comp, &status, M(stroke_status));
     if (status > STATUS_WARNING) return status;
-    return calculate(comp, &g);
+    return calculate(comp, rsps_geometry_home(comp));
 }
 
 Status model_do_step(ModelInstance *comp, double t, double h) {
     (void)t;
     (void)h;
-    RspsGeometry g;
-    rsps_geometry(comp, &g);
-    return calculate(comp, &g);
+    return calculate(comp, rsps_geometry_home(comp));
 }

@@ -51,6 +51,25 @@ are the C code's, so the substitution must describe what the values mean when th
 is used that way (a leg controller driving rail angles in rad). The build compiles the
 folder's model.c into one more FMU per variant (:mod:`stewartsim.build.fmubuild`).
 
+An *effect mark* on a ``[[variable]]`` says that the parameter is an effect a real machine may
+have and the nominal model lacks (its start value leaves it off), for ``stewartsim diagnose``
+(:mod:`stewartsim.diagnosis.marks`). It is one line (the instantiation token ignores lines
+that begin with ``effect =``), a table or a list of tables::
+
+    effect = { name = "backlash", step = 2e-5, bounds = [0.0, 0.002] }
+    effect = [{ name = "coulomb", step = 10.0, bounds = [0.0, 2000.0] }, { name = "coulomb_asymmetry", coefficient = 0.5, ... }]
+
+``name`` (the effect; parameters of one model with the same name move together, each by
+``coefficient`` times the magnitude), ``step`` (the sensitivity perturbation) and ``bounds``
+(of the magnitude) are required, SI. Optional: ``coefficient`` (default 1; "reciprocal": the
+parameter is 1 / magnitude, 0 at 0, e.g. a quantum given as pulses per metre), ``unit`` (of
+the magnitude, default the variable's), ``resolution``, ``tier``, ``requires``, ``evidence``
+("velocity_sign" or "lag": what tells it from a look-alike), ``shared`` (an array: also one
+candidate moving every element together, default true) and ``models`` (a mark in a shared
+include applies to these models only). :func:`effect_marks` lists them (the build packs them
+as ``extra/org.stewartsim/effects.json`` into the FMU); they change neither the model
+descriptions nor the instantiation token.
+
 A size expression is an integer, a name of ``[sizes]``, or names and integers joined by
 ``+``, ``-``, ``*`` and parentheses (``"N_LEGS * SLOTS"``). The header defines every size as a
 macro and dimensions the array with the expression, so model.c loops over ``SLOTS`` and the
@@ -81,7 +100,7 @@ from xml.sax.saxutils import quoteattr
 
 __all__ = ["UNITS", "Variable", "Variant", "Component", "load_component", "variants",
            "size_value", "generate_header", "model_description_xml", "build_description_xml",
-           "instantiation_token"]
+           "instantiation_token", "effect_marks"]
 
 #: unit name -> (SI base exponents, display units {name: factor}); display = factor * value
 UNITS = {
@@ -179,6 +198,7 @@ class Component:
     variants: list[Variant] = field(default_factory=list)
     sizes: dict[str, int] = field(default_factory=dict)
     sources: list[Path] = field(default_factory=list)
+    marks: list[dict] = field(default_factory=list)
 
     def by_name(self, name: str) -> Variable:
         for v in self.variables:
@@ -192,6 +212,11 @@ def _fail(path: Path, where: str, message: str):
 
 
 _VARIANT_KEYS = {"name", "description", "units"}
+_MARK_KEYS = {"name", "step", "bounds", "coefficient", "unit", "resolution", "tier", "requires", "evidence",
+              "shared", "models"}
+_EVIDENCE = ("", "velocity_sign", "lag")
+#: a line that holds an effect mark (left out of the instantiation token)
+_MARK_LINE = re.compile(r"^\s*effect\s*=.*$\n?", re.M)
 _SIZE_NAME = re.compile(r"[A-Z][A-Z0-9_]*\Z")
 _RESERVED = {"MODEL_IDENTIFIER", "INSTANTIATION_TOKEN", "N_VARIABLES", "MODEL_VARIABLES_H"}
 _SIZE_OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul}
@@ -465,7 +490,62 @@ def load_component(folder: str | Path, variant: str | None = None) -> Component:
     for k, (p, entry) in enumerate(entries):
         where = f"variable #{k + 1} ({entry.get('name', '?')})"
         comp.variables += _expand(p, where, entry, comp, substitution, names, vrs)
+        if "effect" in entry:
+            comp.marks += _marks(p, where, entry, comp, substitution)
     return comp
+
+
+def _marks(path: Path, where: str, entry: dict, comp: Component, substitution: dict[str, str]) -> list[dict]:
+    """The checked effect marks of one ``[[variable]]`` entry that apply to `comp` (see the module docstring)."""
+    raw = entry["effect"]
+    marks = raw if isinstance(raw, list) else [raw]
+    out = []
+    for m in marks:
+        if not isinstance(m, dict):
+            _fail(path, where, f"effect must be a table or a list of tables, got {m!r}")
+        extra = sorted(set(m) - _MARK_KEYS)
+        if extra:
+            _fail(path, where, f"effect: unknown key(s) {extra}; a mark has {sorted(_MARK_KEYS)}")
+        for key in ("name", "step", "bounds"):
+            if key not in m:
+                _fail(path, where, f"effect: missing key {key!r}")
+        if entry["causality"] != "parameter" or entry["type"] == "Boolean":
+            _fail(path, where, "effect: only Float64 and Int32 parameters can be effects")
+        b = m["bounds"]
+        if (not isinstance(b, list) or len(b) != 2 or not all(isinstance(x, (int, float)) for x in b)
+                or not b[0] <= 0.0 <= b[1] or not b[0] < b[1]):
+            _fail(path, where, f"effect: bounds must be [lower, upper] around 0 (off), got {b!r}")
+        if not (isinstance(m["step"], (int, float)) and m["step"] > 0):
+            _fail(path, where, f"effect: step must be > 0, got {m['step']!r}")
+        coef = m.get("coefficient", 1.0)
+        if coef != "reciprocal" and not (isinstance(coef, (int, float)) and coef != 0):
+            _fail(path, where, f"effect: coefficient must be a non-zero number or 'reciprocal', got {coef!r}")
+        if m.get("evidence", "") not in _EVIDENCE:
+            _fail(path, where, f"effect: evidence must be one of {_EVIDENCE[1:]}, got {m['evidence']!r}")
+        if "models" in m and (comp.base or comp.name) not in m["models"]:
+            continue
+        unit = m.get("unit", entry.get("unit") or "1")
+        out.append({"name": str(m["name"]), "parameter": entry["name"], "size": size_value(entry.get("size", 0), comp.sizes),
+                    "unit": substitution.get(unit, unit), "coefficient": coef, "step": float(m["step"]),
+                    "bounds": [float(b[0]), float(b[1])], "resolution": float(m.get("resolution", 0.0)),
+                    "tier": int(m.get("tier", 1)), "requires": list(m.get("requires", [])),
+                    "evidence": m.get("evidence", ""), "shared": bool(m.get("shared", True)),
+                    "description": entry.get("description", "")})
+    return out
+
+
+def effect_marks(comp: Component) -> dict:
+    """The effect marks of `comp` as the FMU's side file holds them (JSON-ready).
+
+    Returns
+    -------
+    dict
+        ``{"format": 1, "model": name, "effects": [mark, ...]}``; each mark has ``name``,
+        ``parameter`` (the FMI name, ``{i}`` for an array's element), ``size`` (0 for a
+        scalar), ``unit``, ``coefficient``, ``step``, ``bounds``, ``resolution``, ``tier``,
+        ``requires``, ``evidence``, ``shared`` and ``description``, SI.
+    """
+    return {"format": 1, "model": comp.name, "effects": [dict(m) for m in comp.marks]}
 
 
 def instantiation_token(comp: Component, extra: bytes = b"") -> str:
@@ -474,7 +554,8 @@ def instantiation_token(comp: Component, extra: bytes = b"") -> str:
     A variant's includes its name, so it differs from its base's and from every other variant's.
     """
     variant = f"\n[variant {comp.name}]\n".encode() if comp.base else b""
-    digest = hashlib.md5(comp.source_text.encode() + variant + extra).digest()
+    text = _MARK_LINE.sub("", comp.source_text)  # an effect mark is for the diagnosis only
+    digest = hashlib.md5(text.encode() + variant + extra).digest()
     return "{" + str(uuid.UUID(bytes=digest)) + "}"
 
 
@@ -504,6 +585,10 @@ def generate_header(comp: Component, token: str) -> str:
              f'{"true" if v.variability == "tunable" else "false"}, '
              f'offsetof(ModelData, {v.c_lvalue}), "{v.name}"}},'
              for v in sorted(comp.variables, key=lambda v: v.vr)]
+    # the Float64 outputs' offsets, so the per-step finiteness check reads only those
+    outputs = [f"    offsetof(ModelData, {v.c_lvalue}),"
+               for v in sorted(comp.variables, key=lambda v: v.vr)
+               if v.type == "Float64" and v.causality == "output"]
     return "\n".join([
         f"/* Generated from components/{comp.base or comp.name}/variables.toml"
         + (f" (variant {comp.name})" if comp.base else "") + " by stewartsim.build.codegen: do not edit. */",
@@ -517,7 +602,9 @@ def generate_header(comp: Component, token: str) -> str:
         "typedef struct {", *fields, "} ModelData;", "",
         "#ifdef FMI_COMMON_TABLES",
         "static void set_start_values(ModelData *d) {", *starts, "}", "",
-        "static const VariableInfo VARIABLES[N_VARIABLES] = {", *table, "};",
+        "static const VariableInfo VARIABLES[N_VARIABLES] = {", *table, "};", "",
+        f"#define N_FLOAT64_OUTPUTS {len(outputs)}",
+        "static const size_t FLOAT64_OUTPUTS[N_FLOAT64_OUTPUTS + 1] = {", *outputs, "    0};",
         "#endif", "", "#endif", ""])
 
 

@@ -16,12 +16,19 @@ A component's ``[[variant]]`` tables (see :mod:`stewartsim.build.codegen`) are c
 their own here: each is generated with its substituted units, compiled from its base
 folder's model.c and sources and packed like any FMU, with the base folder's README.
 
+An instrumented build (``--cflags``, e.g. ``"-fsanitize=address,undefined
+-fno-omit-frame-pointer -g"`` for the fuzzer of ``make fuzz``) adds its flags to CMake's
+compile and shared-library link flags; give it its own ``--build-dir`` and ``--out-dir``
+(the FMUs then go to ``<out-dir>/fmi2`` and ``<out-dir>/fmi3``, never over fmus/).
+Without those options the build is the default one, unchanged.
+
 Run as ``stewartsim build`` or ``python -m stewartsim.build.fmubuild``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import shutil
@@ -33,13 +40,16 @@ from pathlib import Path
 from stewartsim.build import codegen
 from stewartsim.paths import ROOT as _ROOT, fmu_path
 
-__all__ = ["ROOT", "fmi_headers", "component_names", "variant_bases", "component_source",
+__all__ = ["ROOT", "EFFECTS_FILE", "fmi_headers", "component_names", "variant_bases", "component_source",
            "component_files", "build", "fmu_path", "main"]
 
 #: the checkout this package lives in (components/, CMakeLists.txt, fmus/)
 ROOT = _ROOT
 
 _BINARY_DIR = {2: "linux64", 3: "x86_64-linux"}
+
+#: where an FMU holds the effect marks of its variables.toml (:func:`stewartsim.build.codegen.effect_marks`)
+EFFECTS_FILE = "extra/org.stewartsim/effects.json"
 
 
 def fmi_headers() -> Path:
@@ -183,7 +193,8 @@ def _reproducible_writer(z: zipfile.ZipFile):
 
 
 def build(names: list[str] | None = None, root: Path = ROOT, build_dir: Path | None = None,
-          jobs: int | None = None, quiet: bool = False) -> list[Path]:
+          jobs: int | None = None, quiet: bool = False, cflags: str | None = None,
+          out_dir: Path | None = None) -> list[Path]:
     """Generate, compile and package components; return the FMU paths written.
 
     Parameters
@@ -196,12 +207,20 @@ def build(names: list[str] | None = None, root: Path = ROOT, build_dir: Path | N
         CMake build folder (default root/build).
     jobs : int, optional
         Parallel compile jobs (default: number of cores).
+    cflags : str, optional
+        Extra compiler flags, also given to the linker of the FMU binaries (an
+        instrumented build); needs a ``build_dir`` of its own (CMake caches flags) and an
+        ``out_dir`` (the FMUs must not replace those of fmus/).
+    out_dir : Path, optional
+        Write the FMUs to ``out_dir/fmi2`` and ``out_dir/fmi3`` (default: root/fmus).
     """
     all_names = component_names(root)
     names = names or all_names
     unknown = sorted(set(names) - set(all_names))
     if unknown:
         raise ValueError(f"unknown component(s) {unknown}; components/ has {all_names}")
+    if cflags and (build_dir is None or out_dir is None):
+        raise ValueError("an instrumented build (cflags) needs its own build_dir and out_dir")
     build_dir = Path(build_dir or root / "build")
     gen_dir = build_dir / "gen"
     comps = {}
@@ -216,9 +235,11 @@ def build(names: list[str] | None = None, root: Path = ROOT, build_dir: Path | N
         comps[name] = (comp, token, sources, folder)
 
     out = None if not quiet else subprocess.DEVNULL
+    flags = [f"-DCMAKE_C_FLAGS={cflags}", f"-DCMAKE_SHARED_LINKER_FLAGS={cflags}",
+             f"-DCMAKE_EXE_LINKER_FLAGS={cflags}"] if cflags else []
     subprocess.run(["cmake", "-S", str(root), "-B", str(build_dir),
                     f"-DFMI_HEADERS={fmi_headers()}", f"-DGEN_DIR={gen_dir}",
-                    f"-DCOMPONENTS={';'.join(names)}", "-DCMAKE_BUILD_TYPE=Release"],
+                    f"-DCOMPONENTS={';'.join(names)}", "-DCMAKE_BUILD_TYPE=Release", *flags],
                    check=True, stdout=out)
     subprocess.run(["cmake", "--build", str(build_dir), "-j", str(jobs or os.cpu_count() or 2)],
                    check=True, stdout=out)
@@ -230,7 +251,8 @@ def build(names: list[str] | None = None, root: Path = ROOT, build_dir: Path | N
             md = codegen.model_description_xml(comp, version, token, src_names)
             bd = codegen.build_description_xml(comp, src_names)
             binary = build_dir / f"fmi{version}" / name / f"{name}.so"
-            path = fmu_path(name, version, root)
+            path = (fmu_path(name, version, root) if out_dir is None
+                    else Path(out_dir) / f"fmi{version}" / f"{name}.fmu")
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = path.with_suffix(".fmu.tmp")
             with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
@@ -241,6 +263,8 @@ def build(names: list[str] | None = None, root: Path = ROOT, build_dir: Path | N
                     put(f"sources/{s}", sources[s].read_bytes())
                 put("sources/model_variables.h", (gen_dir / name / "model_variables.h").read_bytes())
                 put("sources/buildDescription.xml", bd)
+                if comp.marks:  # the effect marks, for a diagnosis that has only the FMU
+                    put(EFFECTS_FILE, json.dumps(codegen.effect_marks(comp), indent=1, sort_keys=True) + "\n")
                 readme = folder / "README.md"
                 if readme.exists():
                     put("documentation/README.md", readme.read_bytes())
@@ -258,12 +282,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", "-j", type=int, help="parallel compile jobs")
     parser.add_argument("--quiet", "-q", action="store_true", help="hide CMake's output")
     parser.add_argument("--build-dir", type=Path, help="CMake build folder (default: build/)")
+    parser.add_argument("--cflags", metavar="FLAGS",
+                        help="extra compile and link flags, e.g. '-fsanitize=address,undefined "
+                             "-fno-omit-frame-pointer -g' (needs --build-dir and --out-dir)")
+    parser.add_argument("--out-dir", type=Path, metavar="DIR",
+                        help="write the FMUs to DIR/fmi2 and DIR/fmi3 (default: fmus/)")
     args = parser.parse_args(argv)
+    if args.cflags and (args.build_dir is None or args.out_dir is None):
+        parser.error("--cflags needs its own --build-dir and --out-dir")
     if shutil.which("cmake") is None:
         print("error: cmake is not on PATH", file=sys.stderr)
         return 2
-    for path in build(args.components or None, build_dir=args.build_dir, jobs=args.jobs, quiet=args.quiet):
-        print(path.relative_to(ROOT))
+    for path in build(args.components or None, build_dir=args.build_dir, jobs=args.jobs,
+                      quiet=args.quiet, cflags=args.cflags, out_dir=args.out_dir):
+        print(path.relative_to(ROOT) if path.is_relative_to(ROOT) else path)
     return 0
 
 

@@ -10,7 +10,8 @@ as a fresh one, so a row does not depend on which worker ran it or after what.
 
 A run that fails is a row too: ``status`` ``invalid`` (a value the FMU's model
 description refuses: type, range), ``discard`` / ``error`` / ``fatal`` (the FMU's status
-during initialisation or a step; the metrics are NaN), ``failed`` (any other exception);
+during initialisation or a step; the metrics are NaN), ``terminated`` (an FMU asked to end
+the simulation before the stop time), ``failed`` (any other exception);
 ``message`` says what happened. After a failed run the instances are reset as usual; when
 even the reset fails they are freed and the next run loads them again.
 
@@ -46,7 +47,7 @@ from stewartsim.master.observer import Recorder
 __all__ = ["Job", "run_batch", "forget", "worker_name", "STATUSES"]
 
 #: row statuses: ok, then the failures
-STATUSES = ("ok", "invalid", "discard", "error", "fatal", "failed")
+STATUSES = ("ok", "invalid", "discard", "terminated", "error", "fatal", "failed")
 
 _local = threading.local()
 

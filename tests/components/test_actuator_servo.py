@@ -441,6 +441,9 @@ def test_gain_error_scales_the_response(version):
     ({"axis.mass": -1.0}, "parameter axis.mass = -1 must be positive"),
     ({"solver.step": 0.0}, "parameter solver.step = 0 must be positive"),
     ({"solver.step": -1e-4}, "parameter solver.step = -0.0001 must be positive"),
+    # issue 11: below the declared min a 1 ms step hung (1e-12: 10^9 RK4 steps)
+    ({"solver.step": 1e-12}, "parameter solver.step = 1e-12 s is below its minimum 1e-07 s"),
+    ({"solver.step": 9.9e-8}, "parameter solver.step = 9.9e-08 s is below its minimum 1e-07 s"),
     ({"drive.gain": 0.0}, "parameter drive.gain = 0 must be positive"),
     ({"servo.zeta": -0.1}, "parameter servo.zeta = -0.1 must be >= 0"),
     ({"servo.velocity_limit": -1.0}, "parameter servo.velocity_limit = -1 must be >= 0"),
@@ -595,3 +598,83 @@ def test_feedforward_removes_the_velocity_lag(version):
         lag[kff] = v * 1.9 - q[1900, 0]          # q after the step from 1.899 s: at 1.9 s
     assert lag[0.0] == pytest.approx(2 * zeta * v / wn + v * H / 2, rel=1e-3)
     assert lag[1.0] == pytest.approx(v * H / 2, rel=1e-3)
+
+
+# ---- bounded work per DoStep (issue 11) ------------------------------------------------------
+# Before: the cost was h / solver.step, unbounded: h = 100 s took 3.3 s and returned OK,
+# solver.step = 1e-12 hung a 1 ms step. Steps that hung run under a timeout in
+# tests/components/test_fmus.py.
+
+def declared_max_steps(s):
+    """The most solver steps one DoStep may take, as the model description states it."""
+    import re
+    match = re.search(r"of at most (\d+) steps", s.variable("solver.step").description)
+    assert match, s.variable("solver.step").description
+    return int(match.group(1))
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.003])
+def test_a_step_over_more_solver_steps_than_the_maximum_is_an_error_before_any_step(version,
+                                                                                    delay):
+    s = Slave.load("ActuatorServo", version)
+    try:
+        s.set_parameters({"delay[2].time": delay, "coulomb[3].positive": 5.0})
+        s.initialize()
+        n_max = declared_max_steps(s)
+        assert n_max == 100_000
+        out = s.refs([f"actuator[{i}].{n}" for n in ("position", "velocity", "force") for i in ACT])
+        s.set({f"command[{i}].position": 0.1 for i in ACT})
+        s.step(0.0, H)
+        before = s.get_float64(out)
+        with pytest.raises(SlaveError) as err:
+            s.step(H, 100.0)                                # 10^6 steps of 0.1 ms
+        text = str(err.value)
+        assert err.value.status == "Error" and err.value.call == "doStep"
+        for part in ("t = 0.001 s", "h = 100 s", "1000000 solver steps", "solver.step = 0.0001 s",
+                     f"the {n_max} allowed in one DoStep", "step by at most 10 s"):
+            assert part in text, text
+        assert s.get_float64(out) == before                 # nothing was integrated
+    finally:
+        s.close()
+
+
+def test_a_step_of_exactly_the_maximum_is_taken_like_shorter_steps(version):
+    """h = 10 s at solver.step = 0.1 ms is 10^5 solver steps, the maximum: one step gives bit for
+    bit what 10 steps of 1 s give (the command held); 10 s + 0.1 ms is refused."""
+    def run(steps, h):
+        s = Slave.load("ActuatorServo", version)
+        try:
+            s.set_parameters({"servo.velocity_limit": 0.05})
+            s.initialize()
+            s.set({f"command[{i}].position": 0.02 * i for i in ACT})
+            for k in range(steps):
+                s.step(k * h, h)
+            return s.get_float64(s.refs([f"actuator[{i}].position" for i in ACT]))
+        finally:
+            s.close()
+    one, ten = run(1, 10.0), run(10, 1.0)
+    assert one == ten
+    assert one == pytest.approx([0.02 * i for i in ACT], abs=1e-9)
+    s = Slave.load("ActuatorServo", version)
+    try:
+        s.initialize()
+        with pytest.raises(SlaveError, match="100001 solver steps"):
+            s.step(0.0, 10.0001)
+    finally:
+        s.close()
+
+
+def test_the_solver_step_lower_bound_is_declared_and_refused_below_not_at_it(version):
+    s = Slave.load("ActuatorServo", version)
+    try:
+        assert s.variable("solver.step").min == 1e-7
+        with pytest.raises(ValueError, match="solver.step = 1e-12 is outside"):
+            s.set_parameters({"solver.step": 1e-12})
+        s.set_parameters({"solver.step": 1e-7})
+        s.initialize()
+        s.set({"command[1].position": 0.01})
+        s.step(0.0, 1e-3)                                     # 10^4 steps of 0.1 us
+        q = s.get_float64(s.refs(["actuator[1].position"]))[0]
+        assert q == pytest.approx(0.01 * servo_step(1e-3, 60.0, 0.7), rel=1e-9)
+    finally:
+        s.close()

@@ -197,3 +197,114 @@ def test_wrong_guid_is_refused_with_both_tokens_in_the_message():
         fmu.instantiate(callbacks=cb)
     assert any(md.guid in m and "00000000" in m for m in messages)
     shutil.rmtree(unzip, ignore_errors=True)
+
+
+# ---- bounded work per call (issue 11) ------------------------------------------------------
+# Before: MotionController's DoStep looped over every controller sample of [t, t + h) with a
+# double counter (h >= 1e15 never returned, controller.period = 1e-12 made a 1 ms step take
+# > 10 s), ActuatorServo's cost was h / solver.step (solver.step = 1e-12 hung a 1 ms step), and
+# MotionCueing's matrix exponential halved an infinite norm for ever when A h overflowed
+# (x.frequency = 1e150, h = 1e15). Each case runs in a child process under a 30 s guard
+# against hangs (not a speed limit): the call must return, with an Error naming the cause.
+
+_STEP_CHILD = r"""
+import json, sys
+from stewartsim.fmi.slave import Slave, SlaveError
+name, version, cases = sys.argv[1], int(sys.argv[2]), json.loads(sys.argv[3])
+for params, h in cases:
+    print(json.dumps({"running": [params, h]}), flush=True)
+    s = Slave.load(name, version)
+    done = {"status": "OK", "call": None, "message": ""}
+    try:
+        s.set(params)
+        s.initialize()
+        s.step(0.0, h)
+    except SlaveError as e:
+        done.update(status=e.status, call=e.call, message=" | ".join(e.messages))
+    finally:
+        s.close()
+    print(json.dumps(done), flush=True)
+"""
+
+_MC = [({}, 1e15, ["doStep", "h = 1e+15 s", "1e+18 samples", "controller.period = 0.001 s",
+                   "the 100000 allowed"]),
+       ({"controller.period": 1e-12}, 1e-3,
+        ["exitInitializationMode", "controller.period = 1e-12 s is below its minimum 1e-06 s"])]
+_AS = [({}, 1e15, ["doStep", "h = 1e+15 s", "1e+19 solver steps", "solver.step = 0.0001 s",
+                   "the 100000 allowed"]),
+       ({"solver.step": 1e-12}, 1e-3,
+        ["exitInitializationMode", "solver.step = 1e-12 s is below its minimum 1e-07 s"])]
+UNBOUNDED_BEFORE = {
+    "MotionController": _MC, "RotaryMotionController": _MC,
+    "ActuatorServo": _AS, "RotaryActuatorServo": _AS,
+    "MotionCueing": [({"x.frequency": 1e150}, 1e15, ["doStep", "h = 1e+15 s", "x filter"]),
+                     ({"tilt.frequency": 1e150}, 1e15, ["doStep", "h = 1e+15 s",
+                                                         "tilt roll filter"])],
+}
+
+
+def _steps_in_a_child(name, version, cases, tmp_path):
+    """[(status, call, message)] of initialise + DoStep(0, h) for each (parameters, h)."""
+    import json
+    import subprocess
+    import sys
+    args = [sys.executable, "-c", _STEP_CHILD, name, str(version),
+            json.dumps([[p, h] for p, h in cases])]
+    log = tmp_path / "child.jsonl"  # a file, not a pipe: what the child said before a hang
+    with open(log, "w") as out:
+        try:
+            run = subprocess.run(args, stdout=out, stderr=subprocess.PIPE, text=True, timeout=30)
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"{name} FMI {version}: no return within 30 s; the child's last line: "
+                        f"{log.read_text().splitlines()[-1:]}")
+    assert run.returncode == 0, run.stderr[-2000:]
+    rows = [json.loads(line) for line in log.read_text().splitlines() if line.startswith("{")]
+    return [(r["status"], r["call"], r["message"]) for r in rows if "running" not in r]
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("name", COMPONENTS)
+def test_every_call_returns_for_huge_steps_and_the_cases_that_hung_are_errors(name, version,
+                                                                             tmp_path):
+    """DoStep(0, h) with the defaults for h = 1e4 s and 1e15 s returns (OK or an Error), in
+    every FMU; the cases that hung or ran unbounded before return an Error naming the cause."""
+    special = UNBOUNDED_BEFORE.get(name, [])
+    cases = [({}, 1e4), ({}, 1e15)] + [(p, h) for p, h, _ in special]
+    results = _steps_in_a_child(name, version, cases, tmp_path)
+    assert len(results) == len(cases)
+    for (params, h), (status, call, message) in zip(cases, results):
+        assert status in ("OK", "Warning", "Error"), (params, h, status, message)
+    for (params, h, parts), (status, call, message) in zip(special, results[2:]):
+        assert status == "Error", (params, h, status)
+        for part in parts:
+            assert part in f"{call}: {message}", (params, h, message)
+
+
+def test_the_committed_systems_stay_orders_of_magnitude_below_the_work_maximum():
+    """Every MotionController and ActuatorServo in systems/: the samples or solver steps of one
+    of its DoSteps are at most 1/1000 of the maximum its model description declares."""
+    from stewartsim.paths import SYSTEMS
+    from stewartsim.system.ssp import load_system
+    from stewartsim.system.validation import decimation
+    work = {"MotionController": ("controller.period", r"at most (\d+) samples"),
+            "RotaryMotionController": ("controller.period", r"at most (\d+) samples"),
+            "ActuatorServo": ("solver.step", r"of at most (\d+) steps"),
+            "RotaryActuatorServo": ("solver.step", r"of at most (\d+) steps")}
+    seen = 0
+    for folder in sorted(p for p in SYSTEMS.iterdir() if (p / "SystemStructure.ssd").exists()):
+        system = load_system(folder)
+        for comp in system.components.values():
+            if comp.fmu.stem not in work:
+                continue
+            name, pattern = work[comp.fmu.stem]
+            s = Slave(comp.fmu)
+            try:
+                v = s.variable(name)
+            finally:
+                s.close()
+            n_max = int(re.search(pattern, v.description).group(1))
+            unit = float(comp.parameters[name].value) if name in comp.parameters else float(v.start)
+            h = system.step_size * decimation(comp.step_size_hint, system.step_size)
+            assert h / unit <= n_max / 1000, (folder.name, comp.name, h, unit, n_max)
+            seen += 1
+    assert seen >= 6

@@ -436,7 +436,10 @@ BAD = [
     ("drive.saturation", 0.0, "drive.saturation = 0 must be positive"),
     ("velocity_filter.b0", 1.5, "velocity_filter.b0 = 1.5 must be in [0, 1]"),
     ("velocity_filter.b0", -0.1, "velocity_filter.b0 = -0.1 must be in [0, 1]"),
-    ("controller.period", 1e-200, "too fine to shape in double precision"),
+    ("limit.acceleration", 1e-300, "too fine to shape in double precision"),
+    # issue 11: a period below the declared min (1 MHz) made one DoStep of 1 ms run for > 10 s
+    ("controller.period", 1e-12, "controller.period = 1e-12 s is below its minimum 1e-06 s"),
+    ("controller.period", 9.9e-7, "controller.period = 9.9e-07 s is below its minimum 1e-06 s"),
     ("gain.kp", 1e307, "their product kp kv overflows"),
 ]
 
@@ -545,3 +548,82 @@ def test_a_bad_shaper_mode_is_refused(version):
         assert "shaper.mode" in " | ".join(r.message for r in s.log)
     finally:
         s.close()
+
+
+# ---- bounded work per DoStep (issue 11) ------------------------------------------------------
+# Before: the sample counter was a double and the loop unbounded: DoStep(0, 1e4) ran 10^7 samples
+# (4.7 s) and returned OK, h >= 1e15 never returned, controller.period = 1e-12 made a 1 ms step
+# take > 10 s. The h = 1e15 and tiny-period steps, which hung, run under a timeout in
+# tests/components/test_fmus.py.
+
+def declared_max_samples(s):
+    """The most samples one DoStep may process, as the model description states it."""
+    import re
+    match = re.search(r"at most (\d+) samples", s.variable("controller.period").description)
+    assert match, s.variable("controller.period").description
+    return int(match.group(1))
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("mode", [0, 1])
+def test_a_step_over_more_samples_than_the_maximum_is_an_error_before_any_sample(version, mode):
+    c = Controller(version, dict(LIMITS, **{"controller.mode": mode}), setpoint0=np.zeros(6))
+    try:
+        n_max = declared_max_samples(c.s)
+        assert n_max == 100_000
+        before = c.read()
+        with pytest.raises(SlaveError) as err:
+            c.step(0.0, 1e4, setpoint=np.full(6, 0.1))       # 10^7 samples of 1 ms
+        text = str(err.value)
+        assert err.value.status == "Error" and err.value.call == "doStep"
+        for part in ("t = 0 s", "h = 10000 s", "10000000 samples", "controller.period = 0.001 s",
+                     f"the {n_max} allowed in one DoStep", "step by at most 100 s"):
+            assert part in text, text
+        # nothing was processed: the counter and the outputs are those of the initialisation
+        assert c.s.get_float64(c.s.refs(["sample.next"])) == [0.0]
+        np.testing.assert_array_equal(c.read(), before)
+        assert not [r for r in c.s.log if r.status == "Warning"]   # the Error comes first
+    finally:
+        c.close()
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_a_step_of_exactly_the_maximum_is_processed_like_shorter_steps(version):
+    """h = 100 s at Ts = 1 ms is 10^5 samples, the maximum: one step gives bit for bit what 100
+    steps of 1 s give (the setpoint held); one sample more (h = 100.001 s) is refused."""
+    sp = np.array([0.1, -0.2, 0.15, 0.0, 0.05, -0.05])
+    one = Controller(version, LIMITS, setpoint0=np.zeros(6))
+    many = Controller(version, LIMITS, setpoint0=np.zeros(6))
+    over = Controller(version, LIMITS, setpoint0=np.zeros(6))
+    try:
+        n_max = declared_max_samples(one.s)
+        x_one = one.step(0.0, n_max * TS, setpoint=sp)
+        for j in range(100):
+            x_many = many.step(j * 1.0, 1.0, setpoint=sp)
+        np.testing.assert_array_equal(x_one, x_many)
+        assert one.s.get_float64(one.s.refs(["sample.next"])) == [float(n_max)]
+        assert np.all(x_one[:6] == sp)                         # it got there and stopped
+        with pytest.raises(SlaveError, match=f"{n_max + 1} samples"):
+            over.step(0.0, (n_max + 1) * TS, setpoint=sp)
+    finally:
+        for c in (one, many, over):
+            c.close()
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_the_period_lower_bound_is_declared_and_refused_below_not_at_it(version):
+    """controller.period >= 1e-6 s: the model description says so, set_parameters refuses below
+    it, and the FMU itself (set() skips the Python check) refuses below and accepts at it."""
+    s = Slave.load("MotionController", version)
+    try:
+        assert s.variable("controller.period").min == 1e-6
+        with pytest.raises(ValueError, match="controller.period = 1e-12 is outside"):
+            s.set_parameters({"controller.period": 1e-12})
+    finally:
+        s.close()
+    c = Controller(version, dict(LIMITS, **{"controller.period": 1e-6}), setpoint0=np.zeros(6))
+    try:
+        c.step(0.0, 1e-3, setpoint=np.full(6, 0.1))              # 1000 samples of 1 us
+        assert c.s.get_float64(c.s.refs(["sample.next"])) == [1000.0]
+    finally:
+        c.close()

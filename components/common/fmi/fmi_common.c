@@ -90,6 +90,23 @@ void check_range(const ModelInstance *comp, Status *status, const char *name, do
                                             name, value, lo, hi));
 }
 
+void check_minimum(const ModelInstance *comp, Status *status, const char *name, double value,
+                   double lo, const char *unit) {
+    if (value > 0 && value < lo)
+        *status = worst(*status, log_status(comp, STATUS_ERROR,
+                                            "parameter %s = %g %s is below its minimum %g %s",
+                                            name, value, unit, lo, unit));
+}
+
+Status check_work(const ModelInstance *comp, double t, double h, double count, double max,
+                  const char *what, const char *name, double period) {
+    if (count <= max) return STATUS_OK;
+    return log_status(comp, STATUS_ERROR,
+                      "DoStep(t = %.17g s, h = %g s) would take %.15g %s of %s = %g s, more than "
+                      "the %.0f allowed in one DoStep: step by at most %g s at a time", t, h,
+                      count, what, name, period, max, max * period);
+}
+
 Status stroke_status(int mode, int violations, int previous, bool *log) {
     *log = false;
     if (!violations) return STATUS_OK;
@@ -187,6 +204,14 @@ Status common_setup_experiment(ModelInstance *comp, double startTime, bool stopT
 }
 
 static Status check_outputs_finite(ModelInstance *comp, const char *when) {
+    /* One pass over the Float64 outputs (FLOAT64_OUTPUTS, generated): x * 0 is 0 for a
+     * finite x and NaN for an infinite or NaN one. Only when the sum is not 0 does the table
+     * walk below find the culprit and name it. */
+    const char *data = (const char *)&comp->data;
+    double sum = 0;
+    for (size_t k = 0; k < N_FLOAT64_OUTPUTS; k++)
+        sum += *(const double *)(data + FLOAT64_OUTPUTS[k]) * 0.0;
+    if (sum == 0) return STATUS_OK;
     for (size_t k = 0; k < N_VARIABLES; k++) {
         const VariableInfo *v = &VARIABLES[k];
         if (v->type != TYPE_FLOAT64 || v->causality != CAUSALITY_OUTPUT) continue;
@@ -233,6 +258,9 @@ Status common_do_step(ModelInstance *comp, double t, double h) {
     if (comp->stopTimeDefined && t + h > comp->stopTime + tolerance)
         return log_status(comp, STATUS_ERROR,
                           "Step to %.17g passes stopTime = %.17g", t + h, comp->stopTime);
+    /* A request to terminate answers the step that made it: an importer that retries
+     * anyway (other inputs) gets this step's answer, not the last one's. */
+    comp->terminateRequested = false;
     Status status = STATUS_OK;
     if (comp->parametersChanged) {
         status = model_initialize(comp);
@@ -280,17 +308,14 @@ Status common_not_supported(ModelInstance *comp, const char *function) {
 /* ---- value references ----------------------------------------------------------------- */
 
 static const VariableInfo *find_variable(unsigned int vr) {
-    /* a run of consecutive references (the usual call) finds each next one at once */
-    static __thread size_t next;
-    if (next < N_VARIABLES && VARIABLES[next].vr == vr) return &VARIABLES[next++];
-    size_t lo = 0, hi = N_VARIABLES;  /* VARIABLES is sorted by vr */
+    /* VARIABLES is sorted by vr: a binary search (runs of consecutive references are
+     * found once by the block paths below) */
+    size_t lo = 0, hi = N_VARIABLES;
     while (lo < hi) {
         size_t mid = (lo + hi) / 2;
-        if (VARIABLES[mid].vr == vr) {
-            next = mid + 1;
-            return &VARIABLES[mid];
-        }
-        if (VARIABLES[mid].vr < vr) lo = mid + 1; else hi = mid;
+        unsigned int here = VARIABLES[mid].vr;
+        if (here == vr) return &VARIABLES[mid];
+        if (here < vr) lo = mid + 1; else hi = mid;
     }
     return NULL;
 }
@@ -345,9 +370,10 @@ static void *address(ModelInstance *comp, const VariableInfo *v) {
     return (char *)&comp->data + v->offset;
 }
 
-static Status lookup(ModelInstance *comp, const char *f, unsigned int vr, VarType type,
-                     bool forSet, const VariableInfo **out) {
-    const VariableInfo *v = find_variable(vr);
+/* lookup with the variable of vr found already (v, NULL when unknown) */
+static Status check_access(ModelInstance *comp, const char *f, unsigned int vr,
+                           const VariableInfo *v, VarType type, bool forSet,
+                           const VariableInfo **out) {
     if (vr == 0 && type == TYPE_FLOAT64 && !forSet) {
         *out = NULL;  /* time */
         return STATUS_OK;
@@ -383,6 +409,11 @@ static Status lookup(ModelInstance *comp, const char *f, unsigned int vr, VarTyp
     }
     *out = v;
     return STATUS_OK;
+}
+
+static Status lookup(ModelInstance *comp, const char *f, unsigned int vr, VarType type,
+                     bool forSet, const VariableInfo **out) {
+    return check_access(comp, f, vr, find_variable(vr), type, forSet, out);
 }
 
 Status common_get_float64(ModelInstance *comp, const char *f, unsigned int vr, double *value) {
@@ -484,7 +515,7 @@ Status common_set_float64s(ModelInstance *comp, const char *f, const unsigned in
             continue;
         }
         const VariableInfo *first;  /* causality and state checked once for the run */
-        Status s = lookup(comp, f, vr[i], TYPE_FLOAT64, true, &first);
+        Status s = check_access(comp, f, vr[i], v, TYPE_FLOAT64, true, &first);
         if (s != STATUS_OK) return s;
         memcpy(address(comp, first), &values[i], n * sizeof(double));
         i += n;

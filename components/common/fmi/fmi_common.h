@@ -97,6 +97,18 @@ void check_nonnegative(const ModelInstance *comp, Status *status, const char *na
 void check_finite(const ModelInstance *comp, Status *status, const char *name, double value);
 void check_range(const ModelInstance *comp, Status *status, const char *name, double value,
                  double lo, double hi);
+/* A positive parameter with a physical lower bound (the `min` of variables.toml): logs
+ * "parameter NAME = VALUE UNIT is below its minimum LO UNIT (...)" when 0 < value < lo (a
+ * value <= 0 is check_positive's to report). */
+void check_minimum(const ModelInstance *comp, Status *status, const char *name, double value,
+                   double lo, const char *unit);
+
+/* Bounded work per call: DoStep(t, h) would do `count` units of work (`what`: "samples",
+ * "solver steps"), one per `period` s of the parameter `name`. An Error naming t, h, the
+ * parameter and the maximum unless count <= max (count may be any double, h / period
+ * before rounding, inf or NaN). A model calls it before it does any of the work. */
+Status check_work(const ModelInstance *comp, double t, double h, double count, double max,
+                  const char *what, const char *name, double period);
 
 /* Stroke violations (legs as bits of `violations`, `previous` the last call's): whether
  * to log them now (*log) and the status to return, for the parameter leg.stroke_status

@@ -24,24 +24,25 @@ static inline void geometry_platform(ModelInstance *comp, Platform *p) {
                    M(neutral_height), gb, gp);
 }
 
+/* geometry.toml's fields lie in ModelData in the order of PlatformParameters, one after
+ * the other: platform_home reads them as one block. */
+#define GEOMETRY_AT(field, key) \
+    (offsetof(ModelData, field) - offsetof(ModelData, base_radius) == offsetof(PlatformParameters, key))
+_Static_assert(GEOMETRY_AT(platform_radius, platform_radius) && GEOMETRY_AT(neutral_height, height) &&
+               GEOMETRY_AT(base_angle, base_angle) && GEOMETRY_AT(platform_angle, platform_angle) &&
+               GEOMETRY_AT(gimbal_base_x, gimbal_base_x) && GEOMETRY_AT(gimbal_base_y, gimbal_base_y) &&
+               GEOMETRY_AT(gimbal_base_z, gimbal_base_z) &&
+               GEOMETRY_AT(gimbal_platform_x, gimbal_platform_x) &&
+               GEOMETRY_AT(gimbal_platform_y, gimbal_platform_y) &&
+               GEOMETRY_AT(gimbal_platform_z, gimbal_platform_z),
+               "the geometry parameters of ModelData are not laid out as PlatformParameters");
+#undef GEOMETRY_AT
+
 /* The Platform of the (checked) parameters with its neutral-pose legs, from
- * platform_home's per-thread cache: no trigonometry of the geometry per step. */
+ * platform_home's per-thread cache: no trigonometry of the geometry per step, and the
+ * key compared in place. */
 static inline const PlatformHome *geometry_home(ModelInstance *comp) {
-    PlatformParameters q;
-    q.base_radius = M(base_radius);
-    q.platform_radius = M(platform_radius);
-    q.height = M(neutral_height);
-    for (int i = 0; i < N_LEGS; i++) {
-        q.base_angle[i] = M(base_angle[i]);
-        q.platform_angle[i] = M(platform_angle[i]);
-        q.gimbal_base[i][0] = M(gimbal_base_x[i]);
-        q.gimbal_base[i][1] = M(gimbal_base_y[i]);
-        q.gimbal_base[i][2] = M(gimbal_base_z[i]);
-        q.gimbal_platform[i][0] = M(gimbal_platform_x[i]);
-        q.gimbal_platform[i][1] = M(gimbal_platform_y[i]);
-        q.gimbal_platform[i][2] = M(gimbal_platform_z[i]);
-    }
-    return platform_home(&q);
+    return platform_home(&M(base_radius));
 }
 
 /* Build the Platform from the geometry parameters; log and return an error for a

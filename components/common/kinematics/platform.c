@@ -4,20 +4,29 @@
 #include <math.h>
 #include <string.h>
 
-static void cross(const double a[3], const double b[3], double c[3]) {
+/* the 3-vector helpers inlined at every use (the per-step fast path is made of them) */
+#define INLINE static inline __attribute__((always_inline))
+
+INLINE void cross(const double a[3], const double b[3], double c[3]) {
     c[0] = a[1] * b[2] - a[2] * b[1];
     c[1] = a[2] * b[0] - a[0] * b[2];
     c[2] = a[0] * b[1] - a[1] * b[0];
 }
 
-static double dot(const double a[3], const double b[3]) {
+INLINE double dot(const double a[3], const double b[3]) {
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
 }
 
-static double norm(const double a[3]) { return sqrt(dot(a, a)); }
+INLINE double norm(const double a[3]) { return sqrt(dot(a, a)); }
 
-static void mat_vec(const double A[3][3], const double x[3], double y[3]) {
-    for (int r = 0; r < 3; r++) y[r] = A[r][0] * x[0] + A[r][1] * x[1] + A[r][2] * x[2];
+INLINE void mat_vec(const double A[3][3], const double x[3], double y[3]) {
+    /* written out: gcc -O2 does not unroll a loop of three */
+    double y0 = A[0][0] * x[0] + A[0][1] * x[1] + A[0][2] * x[2];
+    double y1 = A[1][0] * x[0] + A[1][1] * x[1] + A[1][2] * x[2];
+    double y2 = A[2][0] * x[0] + A[2][1] * x[1] + A[2][2] * x[2];
+    y[0] = y0;
+    y[1] = y1;
+    y[2] = y2;
 }
 
 void platform_setup(Platform *p, double base_radius, double platform_radius,
@@ -161,13 +170,24 @@ void platform_jacobian(const Platform *p, const double pose[6], const Leg legs[N
 bool solve6(double A[6][6], double b[6], double x[6]) {
     double scale = 0;
     for (int r = 0; r < 6; r++)
-        for (int c = 0; c < 6; c++) scale = fmax(scale, fabs(A[r][c]));
+#pragma GCC unroll 6
+        for (int c = 0; c < 6; c++) {
+            double e = fabs(A[r][c]);
+            if (e > scale) scale = e;  /* fmax without the libm call (same value) */
+        }
     if (!(scale > 0)) return false;
+#pragma GCC unroll 6
     for (int col = 0; col < 6; col++) {
         int piv = col;
-        for (int r = col + 1; r < 6; r++)
-            if (fabs(A[r][col]) > fabs(A[piv][col])) piv = r;
-        if (!(fabs(A[piv][col]) > 1e-12 * scale)) return false;
+        double big = fabs(A[col][col]);
+        for (int r = col + 1; r < 6; r++) {
+            double e = fabs(A[r][col]);
+            if (e > big) {
+                big = e;
+                piv = r;
+            }
+        }
+        if (!(big > 1e-12 * scale)) return false;
         if (piv != col) {
             double tmp[6];
             memcpy(tmp, A[col], sizeof(tmp));
@@ -177,14 +197,18 @@ bool solve6(double A[6][6], double b[6], double x[6]) {
             b[col] = b[piv];
             b[piv] = tb;
         }
+        /* column col below the pivot is never read again: not updated */
         for (int r = col + 1; r < 6; r++) {
             double f = A[r][col] / A[col][col];
-            for (int c = col; c < 6; c++) A[r][c] -= f * A[col][c];
+#pragma GCC unroll 6
+            for (int c = col + 1; c < 6; c++) A[r][c] -= f * A[col][c];
             b[r] -= f * b[col];
         }
     }
+#pragma GCC unroll 6
     for (int r = 5; r >= 0; r--) {
         double s = b[r];
+#pragma GCC unroll 6
         for (int c = r + 1; c < 6; c++) s -= A[r][c] * x[c];
         x[r] = s / A[r][r];
     }
@@ -193,14 +217,25 @@ bool solve6(double A[6][6], double b[6], double x[6]) {
 
 /* ---- the per-step fast path ------------------------------------------------------------ */
 
-const PlatformHome *platform_home(const PlatformParameters *q) {
+const PlatformHome *platform_home(const void *raw) {
     /* one entry per thread: instances on other threads never see a half-written entry */
     static __thread bool valid;
     static __thread PlatformParameters key;
     static __thread PlatformHome home;
-    if (valid && memcmp(&key, q, sizeof(key)) == 0) return &home;
+    if (valid && memcmp(&key, raw, sizeof(key)) == 0) return &home;
+    memcpy(&key, raw, sizeof(key));  /* bytes: the models pass their own fields */
+    const PlatformParameters *q = &key;
+    double gb[N_LEGS][3], gp[N_LEGS][3];
+    for (int i = 0; i < N_LEGS; i++) {
+        gb[i][0] = q->gimbal_base_x[i];
+        gb[i][1] = q->gimbal_base_y[i];
+        gb[i][2] = q->gimbal_base_z[i];
+        gp[i][0] = q->gimbal_platform_x[i];
+        gp[i][1] = q->gimbal_platform_y[i];
+        gp[i][2] = q->gimbal_platform_z[i];
+    }
     platform_setup(&home.p, q->base_radius, q->platform_radius, q->base_angle, q->platform_angle,
-                   q->height, q->gimbal_base, q->gimbal_platform);
+                   q->height, gb, gp);
     const double neutral[6] = {0};
     Leg legs[N_LEGS];
     memset(legs, 0, sizeof(legs));
@@ -209,7 +244,6 @@ const PlatformHome *platform_home(const PlatformParameters *q) {
         home.home_length[i] = legs[i].length;
         home.home_psi[i] = legs[i].psi;
     }
-    key = *q;
     valid = true;
     return &home;
 }
@@ -228,67 +262,147 @@ void rotation_frame(const double angles[3], Rotation *rot) {
     rot->axis[2][0] = 0;       rot->axis[2][1] = 0;       rot->axis[2][2] = 1;
 }
 
-int platform_legs_at(const Platform *p, const double pose[6], const Rotation *rot, Leg legs[N_LEGS],
-                     bool twist) {
+/* The twist terms of one leg and psi from them. (Z x Gm) x (Z x Gn) = (Z . (Gm x Gn)) Z
+ * and (Z x Gm) . (Z x Gn) = Gm . Gn - (Z . Gm)(Z . Gn): psi without normalising the cross
+ * axes. */
+INLINE void leg_twist(const double Gn[3], LegState *g) {
+    cross(g->Gm, Gn, g->GmGn);
+    g->zm = dot(g->Z, g->Gm);
+    g->zn = dot(g->Z, Gn);
+    g->s = dot(g->Z, g->GmGn);
+    g->c = dot(g->Gm, Gn) - g->zm * g->zn;
+    g->psi = atan2(g->s, g->c);
+}
+
+int platform_legs_state(const Platform *p, const double pose[6], const Rotation *rot,
+                        LegState legs[N_LEGS], bool twist) {
     const double origin[3] = {pose[0], pose[1], p->height + pose[2]};
+    double R[3][3];  /* a local copy: the stores into legs cannot alias it */
+    memcpy(R, rot->R, sizeof(R));
     for (int i = 0; i < N_LEGS; i++) {
-        Leg *g = &legs[i];
-        const double *Gn = p->gimbal_base[i];
-        double Rb[3], am[3], an[3], GmGn[3];
-        mat_vec(rot->R, p->platform[i], Rb);
-        for (int k = 0; k < 3; k++) g->L[k] = origin[k] + Rb[k] - p->base[i][k];
-        g->length = norm(g->L);
-        if (!(g->length > 1e-12)) return 1 + i;
-        double inv = 1 / g->length;
-        for (int k = 0; k < 3; k++) g->Z[k] = g->L[k] * inv;
-        mat_vec(rot->R, p->gimbal_platform[i], g->Gm);
+        LegState *g = &legs[i];
+        const double *Gn = p->gimbal_base[i], *b = p->platform[i], *a = p->base[i];
+        const double *gp = p->gimbal_platform[i];
+        double Rb[3], L[3], Z[3], Gm[3], am[3], an[3];
+        mat_vec(R, b, Rb);
+#pragma GCC unroll 3
+        for (int k = 0; k < 3; k++) L[k] = origin[k] + Rb[k] - a[k];
+        double length = norm(L);
+        if (!(length > 1e-12)) return 1 + i;
+        double inv = 1 / length;
+#pragma GCC unroll 3
+        for (int k = 0; k < 3; k++) Z[k] = L[k] * inv;
+        mat_vec(R, gp, Gm);
         /* the same degeneracy test as platform_legs (|Z x G| > 1e-9), without the roots */
-        cross(g->Z, g->Gm, am);
-        cross(g->Z, Gn, an);
+        cross(Z, Gm, am);
+        cross(Z, Gn, an);
         if (!(dot(am, am) > 1e-18) || !(dot(an, an) > 1e-18)) return 1 + i;
+        memcpy(g->Rb, Rb, sizeof(Rb));
+        memcpy(g->L, L, sizeof(L));
+        memcpy(g->Z, Z, sizeof(Z));
+        memcpy(g->Gm, Gm, sizeof(Gm));
+        g->length = length;
         g->psi = 0;
-        if (!twist) continue;
-        /* (Z x Gm) x (Z x Gn) = (Z . (Gm x Gn)) Z and (Z x Gm) . (Z x Gn) =
-         * Gm . Gn - (Z . Gm)(Z . Gn): psi without normalising the cross axes */
-        cross(g->Gm, Gn, GmGn);
-        g->psi = atan2(dot(g->Z, GmGn), dot(g->Gm, Gn) - dot(g->Z, g->Gm) * dot(g->Z, Gn));
+        if (twist) leg_twist(Gn, g);
     }
     return 0;
 }
 
+void platform_twists(const Platform *p, LegState legs[N_LEGS]) {
+    for (int i = 0; i < N_LEGS; i++) leg_twist(p->gimbal_base[i], &legs[i]);
+}
+
 /* (v - u (u . v)) / n: the part of v across the unit vector u, over n */
-static void across(const double u[3], const double v[3], double n, double out[3]) {
+INLINE void across(const double u[3], const double v[3], double n, double out[3]) {
     double uv = dot(u, v), inv = 1 / n;
+#pragma GCC unroll 3
     for (int k = 0; k < 3; k++) out[k] = (v[k] - u[k] * uv) * inv;
+}
+
+/* The twist gradient of one leg: d psi = a . dp + ma . omega. psi = atan2(s, c):
+ * d psi = (c ds - s dc) / (s^2 + c^2) = gZ . dZ + gG . dGm, with dZ = across(Z, dL) / |L|,
+ * dL = dp + omega x Rb, dGm = omega x Gm. */
+INLINE void twist_gradient(const double Gn[3], const LegState *g, double a[3], double ma[3]) {
+    const double *Z = g->Z, *Gm = g->Gm, *GmGn = g->GmGn;
+    const double zm = g->zm, zn = g->zn, s = g->s, c = g->c, iq = 1 / (s * s + c * c);
+    double GnZ[3], gZ[3], gG[3], t1[3], t2[3];
+    cross(Gn, Z, GnZ);
+#pragma GCC unroll 3
+    for (int k = 0; k < 3; k++) {
+        gZ[k] = (c * GmGn[k] + s * (zn * Gm[k] + zm * Gn[k])) * iq;
+        gG[k] = (c * GnZ[k] - s * (Gn[k] - zn * Z[k])) * iq;
+    }
+    across(Z, gZ, g->length, a);
+    cross(g->Rb, a, t1);
+    cross(Gm, gG, t2);
+#pragma GCC unroll 3
+    for (int k = 0; k < 3; k++) ma[k] = t1[k] + t2[k];
+}
+
+void platform_state_gradients(const Platform *p, const LegState legs[N_LEGS], bool twist,
+                              LegGradient grad[N_LEGS]) {
+    for (int i = 0; i < N_LEGS; i++) {
+        const LegState *g = &legs[i];
+        LegGradient *d = &grad[i];
+#pragma GCC unroll 3
+        for (int k = 0; k < 3; k++) d->Z[k] = g->Z[k];
+        cross(g->Rb, g->Z, d->mz);  /* Z . (omega x Rb) = omega . (Rb x Z) */
+        if (twist) twist_gradient(p->gimbal_base[i], g, d->a, d->ma);
+    }
+}
+
+/* The fast path on Leg (the layout of platform_legs): the same values through LegState */
+int platform_legs_at(const Platform *p, const double pose[6], const Rotation *rot, Leg legs[N_LEGS],
+                     bool twist) {
+    LegState state[N_LEGS];
+    int bad = platform_legs_state(p, pose, rot, state, twist);
+    for (int i = 0; i < (bad ? bad - 1 : N_LEGS); i++) {
+        memcpy(legs[i].L, state[i].L, sizeof(legs[i].L));
+        legs[i].length = state[i].length;
+        memcpy(legs[i].Z, state[i].Z, sizeof(legs[i].Z));
+        memcpy(legs[i].Gm, state[i].Gm, sizeof(legs[i].Gm));
+        legs[i].psi = state[i].psi;
+    }
+    return bad;
 }
 
 void platform_gradients(const Platform *p, const Rotation *rot, const Leg legs[N_LEGS],
                         bool twist, LegGradient grad[N_LEGS]) {
+    LegState state[N_LEGS];
     for (int i = 0; i < N_LEGS; i++) {
-        const Leg *g = &legs[i];
-        const double *Z = g->Z, *Gm = g->Gm, *Gn = p->gimbal_base[i];
-        LegGradient *d = &grad[i];
-        double Rb[3];
-        mat_vec(rot->R, p->platform[i], Rb);
-        for (int k = 0; k < 3; k++) d->Z[k] = Z[k];
-        cross(Rb, Z, d->mz);  /* Z . (omega x Rb) = omega . (Rb x Z) */
-        if (!twist) continue;
-        /* psi = atan2(s, c), s = Z . (Gm x Gn), c = Gm . Gn - (Z . Gm)(Z . Gn):
-         * d psi = (c ds - s dc) / (s^2 + c^2) = gZ . dZ + gG . dGm */
-        double GmGn[3], GnZ[3], gZ[3], gG[3], t1[3], t2[3];
-        cross(Gm, Gn, GmGn);
-        cross(Gn, Z, GnZ);
-        double zm = dot(Z, Gm), zn = dot(Z, Gn);
-        double s = dot(Z, GmGn), c = dot(Gm, Gn) - zm * zn, iq = 1 / (s * s + c * c);
-        for (int k = 0; k < 3; k++) {
-            gZ[k] = (c * GmGn[k] + s * (zn * Gm[k] + zm * Gn[k])) * iq;
-            gG[k] = (c * GnZ[k] - s * (Gn[k] - zn * Z[k])) * iq;
+        LegState *g = &state[i];
+        memcpy(g->Z, legs[i].Z, sizeof(g->Z));
+        memcpy(g->Gm, legs[i].Gm, sizeof(g->Gm));
+        g->length = legs[i].length;
+        mat_vec(rot->R, p->platform[i], g->Rb);
+        if (twist) leg_twist(p->gimbal_base[i], g);
+    }
+    platform_state_gradients(p, state, twist, grad);
+}
+
+void platform_jacobian_at(const Platform *p, const Rotation *rot, const LegState legs[N_LEGS],
+                          double c, double J[N_LEGS][6]) {
+    for (int i = 0; i < N_LEGS; i++) {
+        const LegState *g = &legs[i];
+        double mz[3], n[3];
+        cross(g->Rb, g->Z, mz);
+        if (c != 0) {
+            double a[3], ma[3];
+            twist_gradient(p->gimbal_base[i], g, a, ma);
+#pragma GCC unroll 3
+            for (int k = 0; k < 3; k++) {
+                J[i][k] = g->Z[k] - c * a[k];
+                n[k] = mz[k] - c * ma[k];
+            }
+        } else {
+#pragma GCC unroll 3
+            for (int k = 0; k < 3; k++) {
+                J[i][k] = g->Z[k];
+                n[k] = mz[k];
+            }
         }
-        /* dZ = across(Z, dL) / |L|, dL = dp + omega x Rb, dGm = omega x Gm */
-        across(Z, gZ, g->length, d->a);
-        cross(Rb, d->a, t1);
-        cross(Gm, gG, t2);
-        for (int k = 0; k < 3; k++) d->ma[k] = t1[k] + t2[k];
+#pragma GCC unroll 3
+        for (int k = 0; k < 3; k++) J[i][3 + k] = dot(rot->axis[k], n);
     }
 }
 
@@ -297,32 +411,45 @@ void platform_jacobian_rows(const Rotation *rot, const LegGradient grad[N_LEGS],
     for (int i = 0; i < N_LEGS; i++) {
         const LegGradient *d = &grad[i];
         double n[3];
+#pragma GCC unroll 3
         for (int k = 0; k < 3; k++) {
             J[i][k] = d->Z[k] - c * d->a[k];
             n[k] = d->mz[k] - c * d->ma[k];
         }
+#pragma GCC unroll 3
         for (int k = 0; k < 3; k++) J[i][3 + k] = dot(rot->axis[k], n);
     }
 }
 
 void rotation_omega(const Rotation *rot, const double rate[3], double omega[3]) {
+#pragma GCC unroll 3
     for (int k = 0; k < 3; k++)
         omega[k] = rate[0] * rot->axis[0][k] + rate[1] * rot->axis[1][k] + rate[2] * rot->axis[2][k];
 }
 
-bool lu6(double A[6][6], int piv[6]) {
+/* lu6 (multipliers by the reciprocal pivot) or lu6_div (by division, as solve6) */
+INLINE bool lu6_factor(double A[6][6], int piv[6], bool divide) {
     double scale = 0;
     for (int r = 0; r < 6; r++)
+#pragma GCC unroll 6
         for (int c = 0; c < 6; c++) {
             double e = fabs(A[r][c]);
             if (e > scale) scale = e;  /* fmax without the libm call */
         }
     if (!(scale > 0)) return false;
+    const double small = 1e-12 * scale;
+#pragma GCC unroll 6
     for (int col = 0; col < 6; col++) {
         int pr = col;
-        for (int r = col + 1; r < 6; r++)
-            if (fabs(A[r][col]) > fabs(A[pr][col])) pr = r;
-        if (!(fabs(A[pr][col]) > 1e-12 * scale)) return false;
+        double big = fabs(A[col][col]);
+        for (int r = col + 1; r < 6; r++) {
+            double e = fabs(A[r][col]);
+            if (e > big) {
+                big = e;
+                pr = r;
+            }
+        }
+        if (!(big > small)) return false;
         piv[col] = pr;
         if (pr != col) {
             double tmp[6];
@@ -330,9 +457,10 @@ bool lu6(double A[6][6], int piv[6]) {
             memcpy(A[col], A[pr], sizeof(tmp));
             memcpy(A[pr], tmp, sizeof(tmp));
         }
-        double inv = 1 / A[col][col];
+        const double pivot = A[col][col], inv = 1 / pivot;
         for (int r = col + 1; r < 6; r++) {
-            double f = A[r][col] * inv;
+            double f = divide ? A[r][col] / pivot : A[r][col] * inv;
+#pragma GCC unroll 6
             for (int c = col + 1; c < 6; c++) A[r][c] -= f * A[col][c];
             A[r][col] = f;  /* the multiplier, kept for lu6_solve */
         }
@@ -340,20 +468,29 @@ bool lu6(double A[6][6], int piv[6]) {
     return true;
 }
 
+bool lu6(double A[6][6], int piv[6]) { return lu6_factor(A, piv, false); }
+
+bool lu6_div(double A[6][6], int piv[6]) { return lu6_factor(A, piv, true); }
+
 void lu6_solve(const double LU[6][6], const int piv[6], const double b[6], double x[6]) {
     double y[6];
     memcpy(y, b, sizeof(y));
     /* the multipliers moved with their rows: all swaps first, then the elimination */
+#pragma GCC unroll 6
     for (int col = 0; col < 6; col++)
         if (piv[col] != col) {
             double t = y[col];
             y[col] = y[piv[col]];
             y[piv[col]] = t;
         }
+#pragma GCC unroll 6
     for (int col = 0; col < 6; col++)
+#pragma GCC unroll 6
         for (int r = col + 1; r < 6; r++) y[r] -= LU[r][col] * y[col];
+#pragma GCC unroll 6
     for (int r = 5; r >= 0; r--) {
         double s = y[r];
+#pragma GCC unroll 6
         for (int c = r + 1; c < 6; c++) s -= LU[r][c] * x[c];
         x[r] = s / LU[r][r];
     }

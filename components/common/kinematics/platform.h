@@ -75,11 +75,15 @@ bool solve6(double A[6][6], double b[6], double x[6]);
 
 /* ---- the per-step fast path (no allocation, one sin/cos per angle per pose) ---------- */
 
-/* The platform's parameters as the models hold them (the key of platform_home's cache). */
+/* The platform's parameters as the models hold them, in the order of geometry.toml's
+ * variables (one array per gimbal component): the key of platform_home's cache, compared
+ * and copied as raw bytes, so a model passes the address of its first geometry field
+ * (geometry.h checks the layout at compile time). */
 typedef struct {
     double base_radius, platform_radius, height;            /* m */
     double base_angle[N_LEGS], platform_angle[N_LEGS];      /* rad */
-    double gimbal_base[N_LEGS][3], gimbal_platform[N_LEGS][3];
+    double gimbal_base_x[N_LEGS], gimbal_base_y[N_LEGS], gimbal_base_z[N_LEGS];
+    double gimbal_platform_x[N_LEGS], gimbal_platform_y[N_LEGS], gimbal_platform_z[N_LEGS];
 } PlatformParameters;
 
 /* A Platform with its legs at the neutral pose. */
@@ -90,10 +94,11 @@ typedef struct {
     int home_bad;                /* platform_legs' code at the neutral pose (0: regular) */
 } PlatformHome;
 
-/* The PlatformHome of `q` (platform_setup + platform_legs at the neutral pose), from a one-entry cache per thread keyed by the exact bits of `q`: the
- * trigonometry of the geometry runs once, not at every step. The pointer is valid until
- * the thread's next call. */
-const PlatformHome *platform_home(const PlatformParameters *q);
+/* The PlatformHome of the parameters at `raw` (the bytes of a PlatformParameters;
+ * platform_setup + platform_legs at the neutral pose), from a one-entry cache per thread
+ * keyed by their exact bits: the trigonometry of the geometry runs once, not at every
+ * step. The pointer is valid until the thread's next call. */
+const PlatformHome *platform_home(const void *raw);
 
 /* R = Rz(yaw) Ry(pitch) Rx(roll) (the same bits as rotation_matrix) and the world-frame
  * axes of the three angle rates: omega = sum_k rate_k axis[k] (roll: R e_x before Rx,
@@ -104,21 +109,53 @@ typedef struct {
 } Rotation;
 void rotation_frame(const double angles[3], Rotation *rot);
 
-/* platform_legs with R given (the same degeneracy checks; psi from the same atan2 of
- * unnormalised terms, equal to rounding): fills L, length, Z, Gm and psi (0 unless
- * `twist`), not Xm, Xn, am, an. */
-int platform_legs_at(const Platform *p, const double pose[6], const Rotation *rot, Leg legs[N_LEGS],
-                     bool twist);
+/* A leg at a pose for the fast path: what platform_legs_at computes once and the
+ * gradients reuse (no Xm, Xn: the twist comes from unnormalised terms). */
+typedef struct {
+    double L[3];      /* leg vector, base frame, m */
+    double length;    /* |L_i|, m */
+    double Z[3];      /* unit leg axis */
+    double Rb[3];     /* R b_i, m */
+    double Gm[3];     /* G_mi in the base frame */
+    double psi;       /* twist, rad (0 until platform_twists) */
+    /* twist terms: psi = atan2(s, c), s = Z . (Gm x Gn), c = Gm . Gn - zm zn */
+    double GmGn[3], zm, zn, s, c;
+} LegState;
+
+/* Legs at `pose` with R given (platform_legs' degeneracy checks, without the roots):
+ * fills L, length, Z, Rb, Gm; with `twist` also the twist terms and psi (the same bits as
+ * platform_twists). Returns 0, or 1 + i when leg i is degenerate. */
+int platform_legs_state(const Platform *p, const double pose[6], const Rotation *rot,
+                        LegState legs[N_LEGS], bool twist);
+
+/* The twist terms and psi of legs that platform_legs_state filled without `twist`. */
+void platform_twists(const Platform *p, LegState legs[N_LEGS]);
 
 /* Per leg the gradients of length and twist: d length_i = Z_i . dp + omega . mz_i and
  * d psi_i = a_i . dp + omega . ma_i for a pose change (dp, omega) (translation, m, and a
- * world-frame rotation, rad), in one pass per leg. */
+ * world-frame rotation, rad), in one pass per leg from the terms of platform_legs_state
+ * (`twist`: the legs hold the twist terms). */
 typedef struct {
     double Z[3], mz[3];  /* length: translation and rotation rows */
     double a[3], ma[3];  /* twist */
 } LegGradient;
+void platform_state_gradients(const Platform *p, const LegState legs[N_LEGS], bool twist,
+                              LegGradient grad[N_LEGS]);
+
+/* The same two on Leg (platform_legs' layout; for callers that hold Legs): platform_legs_at
+ * fills L, length, Z, Gm and psi (0 unless `twist`), not Xm, Xn, am, an;
+ * platform_gradients takes such legs and R. The same bits as the LegState functions. */
+int platform_legs_at(const Platform *p, const double pose[6], const Rotation *rot, Leg legs[N_LEGS],
+                     bool twist);
 void platform_gradients(const Platform *p, const Rotation *rot, const Leg legs[N_LEGS],
                         bool twist, LegGradient grad[N_LEGS]);
+
+/* Rows of d length/d pose - c d psi/d pose (pose = x y z roll pitch yaw), one pass per
+ * leg, the same bits as platform_gradients then platform_jacobian_rows; with c == 0 the
+ * twist terms are not used (J = d length/d pose: equal to the general form but for the
+ * sign of exact zeros) and need not be filled. */
+void platform_jacobian_at(const Platform *p, const Rotation *rot, const LegState legs[N_LEGS],
+                          double c, double J[N_LEGS][6]);
 
 /* Rows of d length/d pose - c d psi/d pose (pose = x y z roll pitch yaw) from gradients. */
 void platform_jacobian_rows(const Rotation *rot, const LegGradient grad[N_LEGS], double c,
@@ -131,6 +168,9 @@ void rotation_omega(const Rotation *rot, const double rate[3], double omega[3]);
  * (multipliers by the reciprocal pivot: equal to solve6 to rounding); then any number of
  * lu6_solve with the factors. */
 bool lu6(double A[6][6], int piv[6]);
+/* lu6 with the multipliers by division: lu6_solve with these factors is solve6 to the bit
+ * (the same operations on b, in the same order). */
+bool lu6_div(double A[6][6], int piv[6]);
 void lu6_solve(const double LU[6][6], const int piv[6], const double b[6], double x[6]);
 
 #endif /* PLATFORM_H */

@@ -65,6 +65,14 @@ typedef enum {
 typedef struct {
     RspsResult result;
     int iterations;         /* Newton steps (Jacobian solves) taken */
+    /* at the solution, for the pose rates (filled when `at_solution`): the legs, the
+     * factors of the pose Jacobian (rsps_pose_jacobian, by lu6_div: lu6_solve with them
+     * is solve6) and the hinge points B_i (r_B cos, r_B sin, 0) */
+    bool at_solution;
+    RspsLeg legs[N_LEGS];
+    double LU[N_LEGS][6];
+    int piv[6];
+    double B[N_LEGS][3];
     double residual;        /* max_i | |L_i| - l_i | at the last iterate, m */
     double r[N_LEGS];       /* |L_i| - l_i at the last iterate, m */
     double condition;       /* 1-norm condition number of the Jacobian at the solution */
@@ -106,10 +114,32 @@ void rsps_pose_jacobian(const RspsGeometry *g, const double pose[6], const RspsL
 void rsps_hinge_jacobian(const RspsGeometry *g, const double theta[N_LEGS],
                          const RspsLeg legs[N_LEGS], double dl_dtheta[N_LEGS]);
 
+/* rsps_hinge_jacobian from the hinge points B_i = r_B (cos theta_Bi, sin theta_Bi, 0) (the
+ * same bits, no trigonometry). */
+void rsps_hinge_jacobian_at(const double B[N_LEGS][3], const RspsLeg legs[N_LEGS],
+                            double dl_dtheta[N_LEGS]);
+
+/* A geometry with its neutral leg lengths (rsps_neutral_lengths), from a one-entry cache
+ * per thread keyed by the exact bits of the six parameters: rsps_setup's trigonometry
+ * runs once, not at every step. The pointer is valid until the thread's next call. */
+typedef struct {
+    RspsGeometry g;
+    bool neutral_ok;                /* false: a leg of zero length at the neutral pose */
+    double neutral_length[N_LEGS];  /* m */
+} RspsHome;
+const RspsHome *rsps_home(double r_B, double r_A, double alpha, double beta, double joint_height,
+                          double neutral_height);
+
 /* Leg velocities dl_i/dt = Z_i . (dP/dt + dR/dt A_i - dB_i/dtheta_Bi dtheta_Bi/dt). */
 void rsps_leg_rates(const RspsGeometry *g, const double pose[6], const double theta[N_LEGS],
                     const RspsLeg legs[N_LEGS], const double pose_rate[6],
                     const double theta_rate[N_LEGS], double dl[N_LEGS]);
+
+/* rsps_legs then rsps_leg_rates (the same bits) with the hinge points' sin/cos and the
+ * rotation's computed once: returns rsps_legs' code, dl set only when it is 0. */
+int rsps_legs_and_rates(const RspsGeometry *g, const double pose[6], const double theta[N_LEGS],
+                        const double pose_rate[6], const double theta_rate[N_LEGS],
+                        RspsLeg legs[N_LEGS], double dl[N_LEGS]);
 
 /* Forward kinematics by Newton's method with the analytic Jacobian and a halving line
  * search on |r|_2, as stewartsim.kinematics.rsps.pose_from_leg_lengths: the pose with
@@ -141,6 +171,13 @@ double rsps_condition(const double J[6][6]);
 static inline void rsps_geometry(ModelInstance *comp, RspsGeometry *g) {
     rsps_setup(g, M(r_B), M(r_A), M(alpha), M(beta), M(platform_joint_height),
                M(neutral_height));
+}
+
+/* The cached geometry and neutral lengths of parameters that rsps_geometry_from_model has
+ * already checked. */
+static inline const RspsHome *rsps_geometry_home(ModelInstance *comp) {
+    return rsps_home(M(r_B), M(r_A), M(alpha), M(beta), M(platform_joint_height),
+                     M(neutral_height));
 }
 
 /* Check the geometry and stroke parameters (logging every problem) and build the geometry. */
