@@ -132,7 +132,14 @@ class LjungBox:
 
 
 def ljung_box(r, lags: int | None = None) -> LjungBox:
-    """Ljung-Box test of the residual `r` at `lags` lags (statsmodels ``acorr_ljungbox``).
+    """Ljung-Box test of the residual `r` at `lags` lags.
+
+    ``Q = n (n + 2) sum_k rho_k^2 / (n - k)`` over k = 1..lags, p from chi^2(lags): the
+    statistic of statsmodels' ``acorr_ljungbox`` (``model_df = 0``), with the
+    autocorrelations from statsmodels' ``acf(fft=True)``. ``acorr_ljungbox`` itself computes
+    every lag of the series directly (O(n^2): 1.8 s for a 25,000-sample record, most of a
+    diagnosis's time); the FFT gives the same figures to rounding
+    (``tests/data/test_residuals.py`` holds the two against each other).
 
     Parameters
     ----------
@@ -142,7 +149,8 @@ def ljung_box(r, lags: int | None = None) -> LjungBox:
 
     A constant residual (a perfect fit) gives Q = 0, p = 1.
     """
-    from statsmodels.stats.diagnostic import acorr_ljungbox
+    from scipy.stats import chi2
+    from statsmodels.tsa.stattools import acf
 
     x = np.asarray(r, dtype=float).ravel()
     n = x.size
@@ -153,9 +161,9 @@ def ljung_box(r, lags: int | None = None) -> LjungBox:
         raise ValueError(f"lags must be in [1, {n - 1}], got {lags}")
     if np.ptp(x) == 0:  # a constant (e.g. zero) residual has no correlation to test
         return LjungBox(statistic=0.0, pvalue=1.0, lags=lags, n=n)
-    res = acorr_ljungbox(x, lags=[lags], return_df=True)
-    return LjungBox(statistic=float(res["lb_stat"].iloc[0]), pvalue=float(res["lb_pvalue"].iloc[0]),
-                    lags=lags, n=n)
+    rho = acf(x, nlags=lags, fft=True)[1:]
+    q = float(n * (n + 2) * np.sum(rho ** 2 / (n - np.arange(1, lags + 1))))
+    return LjungBox(statistic=q, pvalue=float(chi2.sf(q, lags)), lags=lags, n=n)
 
 
 # -- cross-correlation with inputs ----------------------------------------------

@@ -52,6 +52,14 @@ class DiagnosisConfig:
         Ljung-Box lags (default ``min(20, n // 5)``).
     max_lag : int
         Cross-correlation lags, samples.
+    sparse_above : int
+        With more candidate columns than this, the screening selects sparsely
+        (:mod:`~stewartsim.diagnosis.selection`); with fewer, every candidate is ranked by
+        what it explains alone.
+    sparse_atoms : int
+        Columns the sparse selection picks at most per round.
+    group_cosine : float
+        Candidates whose sensitivities have a larger |cosine| cannot be told apart.
     """
 
     train_fraction: float = 0.7
@@ -71,6 +79,9 @@ class DiagnosisConfig:
     skip: int = 0
     lags: int | None = None
     max_lag: int = 50
+    sparse_above: int = 12
+    sparse_atoms: int = 8
+    group_cosine: float = 0.98
 
     @classmethod
     def quick(cls, **kw) -> "DiagnosisConfig":
@@ -82,7 +93,7 @@ class DiagnosisConfig:
 
 #: ``[diagnosis]`` keys of an effects file that set a :class:`DiagnosisConfig` field (name -> type)
 SETTING_FIELDS = {"train_fraction": float, "test_fraction": float, "alpha": float, "max_effects": int,
-                  "min_improvement": float}
+                  "min_improvement": float, "sparse_above": int, "sparse_atoms": int, "group_cosine": float}
 
 
 def config_from_settings(settings: dict, base: DiagnosisConfig | None = None, *, dt: float | None = None,
@@ -148,7 +159,8 @@ def check_config(config: DiagnosisConfig) -> DiagnosisConfig:
               ("z", c.z >= 0.0, ">= 0"), ("collinear", 0.0 < c.collinear <= 1.0, "in (0, 1]"),
               ("noise_factor", c.noise_factor >= 1.0, ">= 1"), ("max_nfev", c.max_nfev >= 1, ">= 1"),
               ("diff_step", 0.0 < c.diff_step < 1.0, "in (0, 1)"), ("tol", 0.0 < c.tol < 1.0, "in (0, 1)"), ("skip", c.skip >= 0, ">= 0"),
-              ("max_lag", c.max_lag >= 1, ">= 1")]
+              ("max_lag", c.max_lag >= 1, ">= 1"), ("sparse_above", c.sparse_above >= 0, ">= 0"),
+              ("sparse_atoms", c.sparse_atoms >= 1, ">= 1"), ("group_cosine", 0.0 < c.group_cosine <= 1.0, "in (0, 1]")]
     for name, ok, want in checks:
         if not ok:
             raise InputError(f"diagnosis setting {name} must be {want}, got {getattr(c, name)!r}")

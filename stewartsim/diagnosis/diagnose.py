@@ -31,6 +31,9 @@ Call order (each step is recorded in the :class:`~stewartsim.diagnosis.result.Di
           loop ends;
     4. what remains is reported; a residual that is neither white nor at its noise floor
        is declared unexplained, with its signature.
+    5. for an unexplained residual, data-driven terms (:mod:`~stewartsim.diagnosis.terms`):
+       sparse regression over basis functions of the loop's own signals, described in
+       words; they describe, they do not change the model.
 
 SI inside; the markdown report (:mod:`~stewartsim.diagnosis.report`) shows display units.
 
@@ -76,6 +79,7 @@ from stewartsim.diagnosis.engine import Engine, Evaluation, Model
 from stewartsim.diagnosis.extension import StudyExtension
 from stewartsim.diagnosis.result import Candidate, Diagnosis, StepResult
 from stewartsim.diagnosis.simulator import SimulationFailed, Simulator
+from stewartsim.diagnosis.terms import TermsConfig, fit_terms
 
 __all__ = ["diagnose", "step_result"]
 
@@ -83,7 +87,8 @@ __all__ = ["diagnose", "step_result"]
 def diagnose(simulator: Simulator, measured: Mapping[str, np.ndarray], library: EffectLibrary, *, time,
              inputs: Mapping[str, np.ndarray] | None = None, config: DiagnosisConfig | None = None,
              progress: bool = False, system: str = "", extension: StudyExtension | None = None,
-             metadata: dict | None = None, units: Mapping[str, str] | None = None, workers: int = 1) -> Diagnosis:
+             metadata: dict | None = None, units: Mapping[str, str] | None = None, workers: int = 1,
+             terms: TermsConfig | None = None) -> Diagnosis:
     """Find the effects of `library` that the measurement says the model lacks (see the module docstring).
 
     Parameters
@@ -111,6 +116,9 @@ def diagnose(simulator: Simulator, measured: Mapping[str, np.ndarray], library: 
     workers : int
         Processes that run simulations side by side (Jacobian columns, screening runs);
         1 runs everything here.
+    terms : TermsConfig, optional
+        The data-driven step (:mod:`~stewartsim.diagnosis.terms`) run on what is left
+        unexplained; ``TermsConfig(max_terms=0)`` turns it off.
 
     Returns
     -------
@@ -153,9 +161,11 @@ def diagnose(simulator: Simulator, measured: Mapping[str, np.ndarray], library: 
             steps.append(step_result(eng, len(steps), "effect", ev, effect=library[c.effect], ci=ci,
                                      screening=cands, tests=tests, equivalents=equivalents, extension=extension))
             current = _recheck(eng, current, c.effect, ci, steps, extension)
+        left = acceptance.unexplained(eng, current)
+        found = fit_terms(eng, current, [u.signal for u in left], terms)  # data-driven terms (terms.py)
         eng.set_phase("report")
         diag = Diagnosis(system=system, signals=eng.signals, steps=steps, rounds=rounds, stop_reason=stop,
-                         unexplained=acceptance.unexplained(eng, current), nominal_report=eng.report(nominal),
+                         unexplained=left, nominal_report=eng.report(nominal), terms=found,
                          final_report=eng.report(current), time=eng.time, measured=dict(eng.y),
                          nominal_outputs=nominal.outputs, final_outputs=current.outputs, n_train=eng.ntr,
                          n_select=eng.nsel,

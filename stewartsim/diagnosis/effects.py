@@ -36,6 +36,12 @@ table binds each role to an instance of the system::
     [instances]                          # role in the templates -> instance of this system
     actuator = "servo"
 
+    [candidates]                         # optional: the effects the system's FMUs mark
+    marked = true                        # take them all (stewartsim.diagnosis.marks), after the [[effect]]s
+    instances = ["servo", "fk"]          # optional: only these instances' marks
+    legs = [1, 2, 3]                     # optional: only these elements of array parameters
+    exclude = ["*deadzone*"]             # optional: glob patterns of candidate names left out
+
     [[calibrate]]                        # nominal parameters re-fitted with every candidate
     parameter = "servo.axis.mass"
     relative_bounds = [-0.5, 0.5]
@@ -60,7 +66,13 @@ unit = SI value * scale), ``parameters`` (table ``parameter -> coefficient`` or
 role is bound to), ``instances`` (roles bound for this entry only, over the file's
 ``[instances]``), ``legs`` (list of actuator numbers, default ``[1]``), ``per_leg`` (one
 component per leg instead of one shared magnitude), ``step``, ``bounds``, ``resolution``,
-``requires``, ``tier``, ``signature``, ``description``. Unknown keys are errors.
+``requires``, ``tier``, ``signature``, ``description``, ``evidence``. Unknown keys are errors.
+
+Without ``[candidates] marked = true`` the ``[[effect]]`` entries are the whole library (a
+narrowing of what the FMUs can express); with it they come first and replace a marked
+candidate of the same name (a grouping), and the marked ones follow. A system without an
+``effects.toml`` gets every marked candidate. ``evidence`` ("velocity_sign", "lag") says
+what tells an effect from a look-alike (:mod:`stewartsim.diagnosis.selection`).
 
 SI inside; ``display_unit`` only reaches the reports.
 
@@ -87,6 +99,7 @@ from stewartsim.errors import InputError
 
 __all__ = [
     "RELATIVE",
+    "RECIPROCAL",
     "TEMPLATES_FILE",
     "Component",
     "Effect",
@@ -103,6 +116,10 @@ __all__ = [
 #: Coefficient meaning ``value = nominal * (1 + m)`` (a scale error of a parameter).
 RELATIVE = "relative"
 
+#: Coefficient meaning ``value = 1 / m`` (``nominal``, which must be 0, at ``m = 0``): a
+#: parameter that is off at 0 and strongest when small, e.g. pulses per metre of a quantum m.
+RECIPROCAL = "reciprocal"
+
 #: The effect templates shipped with the package (data, not code).
 TEMPLATES_FILE = "templates.toml"
 
@@ -111,9 +128,10 @@ _ROLE_RE = re.compile(r"\{(\w+)\}")
 
 _EFFECT_KEYS = {"name", "template", "title", "unit", "display_unit", "display_scale", "parameters", "legs",
                 "per_leg", "step", "bounds", "resolution", "requires", "tier", "signature", "description", "off",
-                "instances"}
+                "instances", "evidence"}
+_CANDIDATE_KEYS = {"marked", "instances", "legs", "exclude"}
 _SETTINGS = {"train_fraction", "position", "velocity", "max_effects", "alpha", "min_improvement", "initial",
-             "study", "skip", "test_fraction"}
+             "study", "skip", "test_fraction", "sparse_above", "sparse_atoms", "group_cosine"}
 
 
 @functools.cache
@@ -211,6 +229,9 @@ class Effect:
     display_scale : float
         Value in `display_unit` = SI value * `display_scale` (reports only).
     template : str or None
+    evidence : str
+        What tells the effect from a look-alike in the residual: "velocity_sign" (a step at
+        each velocity reversal: Coulomb friction, backlash), "lag" (a delay), or "".
     """
 
     name: str
@@ -228,6 +249,7 @@ class Effect:
     display_unit: str = ""
     display_scale: float = 1.0
     template: str | None = None
+    evidence: str = ""
 
     @property
     def size(self) -> int:
@@ -271,6 +293,10 @@ class Effect:
             for p, coef in comp.coefficients.items():
                 base = float(nominal[p])
                 values.setdefault(p, base)
+                if coef == RECIPROCAL:
+                    if dm != 0.0:
+                        values[p] = 1.0 / dm
+                    continue
                 values[p] += base * dm if coef == RELATIVE else float(coef) * dm
         return values
 
@@ -411,10 +437,12 @@ def check_effect(effect: Effect) -> Effect:
         raise InputError(where + f"tier must be an integer >= 1, got {effect.tier!r}")
     if effect.resolution < 0 or not math.isfinite(effect.resolution):
         raise InputError(where + f"resolution must be >= 0, got {effect.resolution!r}")
+    if effect.evidence not in ("", "velocity_sign", "lag"):
+        raise InputError(where + f"evidence must be 'velocity_sign', 'lag' or '', got {effect.evidence!r}")
     for comp in effect.components:
         for p, coef in comp.coefficients.items():
             check_parameter_name(p, where)
-            if coef != RELATIVE:
+            if coef not in (RELATIVE, RECIPROCAL):
                 c = _finite(coef, f"coefficient of {p!r}", where)
                 if c == 0.0:
                     raise InputError(where + f"coefficient of {p!r} is 0 (the effect would do nothing)")
@@ -440,7 +468,7 @@ def _components(params: Mapping, legs: list, per_leg: bool, where: str) -> tuple
     def coefs(leg_list):
         out = {}
         for p, c in params.items():
-            if c != RELATIVE:
+            if c not in (RELATIVE, RECIPROCAL):
                 _finite(c, f"coefficient of {p!r}", where)
             for i in (leg_list if "{i}" in p else [None]):
                 out[p.replace("{i}", str(i)) if i is not None else p] = c
@@ -526,7 +554,8 @@ def effect_from_spec(spec: Mapping, where: str = "", *, instances: Mapping[str, 
         requires=tuple(str(r) for r in requires), tier=merged.get("tier", 1), signature=str(merged.get("signature", "")),
         description=str(merged.get("description", "")),
         display_unit=str(merged.get("display_unit", merged.get("unit", ""))),
-        display_scale=_finite(merged.get("display_scale", 1.0), "display_scale", where), template=tname)
+        display_scale=_finite(merged.get("display_scale", 1.0), "display_scale", where), template=tname,
+        evidence=str(merged.get("evidence", "")))
     return check_effect(effect)
 
 
@@ -554,17 +583,52 @@ def _instances(doc: Mapping, source: str) -> dict[str, str]:
     return dict(roles)
 
 
-def _library_from_doc(doc: Mapping, source: str) -> EffectLibrary:
-    extra = set(doc) - {"effect", "calibrate", "diagnosis", "instances"}
+def _marked(doc: Mapping, source: str, system_dir: Path | None) -> list[Effect]:
+    """The marked effects the ``[candidates]`` table asks for ([] when it does not ask)."""
+    spec = doc.get("candidates", {})
+    if not isinstance(spec, Mapping):
+        raise InputError(f"{source}: [candidates] must be a table, got {spec!r}")
+    extra = set(spec) - _CANDIDATE_KEYS
+    if extra:
+        raise InputError(f"{source}, [candidates]: unknown key(s) {', '.join(sorted(extra))}; allowed: "
+                         f"{', '.join(sorted(_CANDIDATE_KEYS))}")
+    marked = spec.get("marked", False)
+    if not isinstance(marked, bool):
+        raise InputError(f"{source}, [candidates]: marked must be true or false, got {marked!r}")
+    for key in ("instances", "legs", "exclude"):
+        v = spec.get(key)
+        if v is not None and (not isinstance(v, list) or not all(isinstance(x, int if key == "legs" else str)
+                                                                  and not isinstance(x, bool) for x in v)):
+            raise InputError(f"{source}, [candidates]: {key} must be a list of "
+                             f"{'leg numbers' if key == 'legs' else 'names'}, got {v!r}")
+    if not marked:
+        return []
+    if system_dir is None or not (system_dir / "SystemStructure.ssd").exists():
+        raise InputError(f"{source}: [candidates] marked = true needs the system beside the file "
+                         f"(a SystemStructure.ssd in {system_dir})")
+    from stewartsim.diagnosis.marks import marked_effects
+    from stewartsim.system.ssp import load_system
+
+    return marked_effects(load_system(system_dir), instances=spec.get("instances"), legs=spec.get("legs"),
+                          exclude=spec.get("exclude", ()))
+
+
+def _library_from_doc(doc: Mapping, source: str, system_dir: Path | None = None) -> EffectLibrary:
+    extra = set(doc) - {"effect", "calibrate", "diagnosis", "instances", "candidates"}
     if extra:
         raise InputError(f"{source}: unknown table(s) {', '.join(sorted(extra))}; allowed: diagnosis, instances, "
-                         f"calibrate, effect")
+                         f"candidates, calibrate, effect")
     entries = doc.get("effect", [])
-    if not isinstance(entries, list) or not entries:
-        raise InputError(f"{source}: no [[effect]] entries")
+    marked = _marked(doc, source, system_dir)
+    if not isinstance(entries, list) or not (entries or marked):
+        raise InputError(f"{source}: no [[effect]] entries (and no [candidates] marked = true)")
     roles = _instances(doc, source)
     effects = [effect_from_spec(s, f"{source}, [[effect]] #{k + 1}: ", instances=roles)
                for k, s in enumerate(entries)]
+    listed = {e.name for e in effects}
+    effects += [e for e in marked if e.name not in listed]  # an [[effect]] of a marked name replaces it
+    have = {e.name for e in effects}
+    effects = [e for e in effects if e.name in listed or all(r in have for r in e.requires)]
     names = [e.name for e in effects]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
@@ -603,7 +667,7 @@ def load_effects(path: str | Path) -> EffectLibrary:
             doc = tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"effects file {path} is not valid TOML: {exc}") from None
-    return _library_from_doc(doc, str(path))
+    return _library_from_doc(doc, str(path), path.parent)
 
 
 def library_for_system(system_dir: str | Path) -> EffectLibrary:
@@ -618,6 +682,8 @@ def library_for_system(system_dir: str | Path) -> EffectLibrary:
     d = Path(system_dir)
     f = d / "effects.toml" if d.is_dir() or d.suffix != ".toml" else d
     if not f.exists():
+        if (d / "SystemStructure.ssd").exists():  # the library is what the FMUs can express
+            return _library_from_doc({"candidates": {"marked": True}}, f"{d / 'SystemStructure.ssd'} (marks)", d)
         raise InputError(f"system {d.name!r} has no effect library: write {f} (schema: "
                          f"stewartsim.diagnosis.effects)")
     return load_effects(f)

@@ -229,6 +229,7 @@ class Engine:
         self.noise = {s: noise_floor(self.y[s]) for s in self.signals}
         self.current_model: Model | None = None
         self.start_moves: dict[str, dict] = {}
+        self.sparse_support: list[tuple[str, float]] = []   # the last sparse screening's picks (selection.select)
         self.cache: OrderedDict = OrderedDict()
         self.n_sims = 0
         self.n_failed = 0
@@ -296,9 +297,11 @@ class Engine:
         """Outputs of several models; the ones not in the cache run on the worker pool if there is one."""
         keys = [self._key(m, stop) for m in models]
         todo: dict = {}
+        got: dict = {}  # this call's outputs (a batch larger than the cache must not lose its own)
         for key, ov, st in keys:
             if key in self.cache:
                 self.cache.move_to_end(key)
+                got[key] = self.cache[key]
             elif key not in todo:
                 todo[key] = (ov, st)
         if todo:
@@ -312,7 +315,8 @@ class Engine:
                 results = [_simulate_checked(self.sim, ov, st, self.signals) for ov, st in todo.values()]
             for key, (out, err) in zip(todo, results):
                 self._store(key, out, err)
-        return [self.cache[key] for key, _, _ in keys]
+                got[key] = out
+        return [got[key] for key, _, _ in keys]
 
     def residuals(self, out: dict) -> dict[str, np.ndarray]:
         """Weighted residual ``(y - yhat) / w`` per signal over the length of `out`."""
@@ -353,8 +357,15 @@ class Engine:
         return slots
 
     def present(self, name: str, model: Model) -> bool:
-        """True when effect `name` is in `model` or on in the nominal system."""
-        return name in model.effects or any(self.nom.get(p, 0.0) != 0.0 for p in self.lib[name].parameters)
+        """True when effect `name` is in `model` or on in the nominal system, or an effect of `model` moves its parameters.
+
+        The last case: a shared candidate (``coulomb``, every leg) is in the model, and the
+        one-leg refinement ``coulomb_asymmetry_3`` requires ``coulomb_3``.
+        """
+        if name in model.effects or any(self.nom.get(p, 0.0) != 0.0 for p in self.lib[name].parameters):
+            return True
+        own = set(self.lib[name].parameters)
+        return any(own & set(self.lib[n].parameters) for n in model.effects if n in self.lib)
 
     # -- results ------------------------------------------------------------------------------
     def motion(self, out: dict) -> tuple[np.ndarray, np.ndarray]:

@@ -18,7 +18,9 @@ from typing import Mapping
 import numpy as np
 
 from stewartsim.data.residuals import rmse
+from stewartsim.diagnosis.inputs import report_lines as input_path_lines
 from stewartsim.diagnosis.result import Diagnosis
+from stewartsim.diagnosis.terms import report_lines as terms_lines
 from stewartsim.files import write_json, write_text
 from stewartsim.report.figures import new_figure, save_figure
 from stewartsim.report.markdown import fmt, heading, image, table
@@ -285,10 +287,10 @@ def _markdown(diag: Diagnosis, prov: Provenance, units: Mapping[str, str], backe
     L.append(f"Data: `{prov.inputs.get('data', '')}`; map: `{prov.inputs.get('map', '')}`. {diag.time.size} samples. "
              f"{_split_words(diag)} "
              f"{diag.n_simulations} simulations ({diag.n_failed} failed).\n")
-    L += _result_lines(diag, units) + _steps_lines(diag)
+    L += _result_lines(diag, units) + terms_lines(getattr(diag, "terms", None)) + _steps_lines(diag)
     if extension is not None:
         L += extension.report_lines(diag)
-    L += _rounds_lines(diag) + _residual_lines(diag, units)
+    L += input_path_lines(diag) + _rounds_lines(diag) + _residual_lines(diag, units)
     if diag.notes:
         L += heading("Notes") + [f"* {n_}" for n_ in diag.notes] + [""]
     if prov.fmus:

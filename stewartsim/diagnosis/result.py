@@ -247,6 +247,11 @@ class Diagnosis:
     notes : list of str
     metadata : dict
         System, FMU checksums and the like from the simulator.
+    terms : TermsResult or None
+        The data-driven step on what was left unexplained (:mod:`stewartsim.diagnosis.terms`).
+    input_paths : list of dict
+        The input-path candidates (unmapped columns at additive inputs,
+        :mod:`stewartsim.diagnosis.inputs`); empty when the record has none.
     """
 
     system: str
@@ -272,6 +277,8 @@ class Diagnosis:
     config: DiagnosisConfig | None = None
     runs_by_phase: dict = field(default_factory=dict)
     n_select: int | None = None
+    terms: object = None  # TermsResult of the data-driven step (stewartsim.diagnosis.terms), or None
+    input_paths: list = field(default_factory=list)
 
     @property
     def accepted(self) -> list[StepResult]:
@@ -321,4 +328,6 @@ class Diagnosis:
                 "weights": self.weights, "elapsed_s": self.elapsed, "n_simulations": self.n_simulations,
                 "n_failed": self.n_failed, "runs_by_phase": self.runs_by_phase, "notes": self.notes,
                 "metadata": self.metadata,
-                "config": None if self.config is None else dict(self.config.__dict__)}
+                "config": None if self.config is None else dict(self.config.__dict__),
+                **({} if self.terms is None else {"terms": self.terms.to_dict()}),
+                **({"input_paths": self.input_paths} if self.input_paths else {})}

@@ -16,6 +16,7 @@ from stewartsim.diagnosis.config import DiagnosisConfig, config_from_settings
 from stewartsim.diagnosis.diagnose import diagnose
 from stewartsim.diagnosis.effects import library_for_system, load_effects
 from stewartsim.diagnosis.extension import DiagnosisContext, load_extension
+from stewartsim.diagnosis.inputs import is_path_parameter
 from stewartsim.diagnosis.report import write_report
 from stewartsim.diagnosis.result import Diagnosis
 from stewartsim.diagnosis.simulator import FmuSimulator
@@ -130,8 +131,13 @@ def check_map_units(system, smap) -> None:
                                  f"({want}); a {b.si_unit} signal cannot feed or be compared with a {want} one")
 
 
-def _context(sdir: Path, data, mpath: Path, library, segment=None) -> tuple[DiagnosisContext, object]:
-    """Load the record through the MAP and the system (cut to `segment`); the job's context and the signal map."""
+def _context(sdir: Path, data, mpath: Path, library, segment=None,
+             unmapped_units: dict | None = None) -> tuple[DiagnosisContext, object]:
+    """Load the record through the MAP and the system (cut to `segment`); the job's context and the signal map.
+
+    `unmapped_units`, when given, is filled with the SI unit of each unmapped column (None
+    where the record does not say).
+    """
     from stewartsim.data.measurements import load_mapped
     from stewartsim.system.ssp import load_system
 
@@ -152,6 +158,8 @@ def _context(sdir: Path, data, mpath: Path, library, segment=None) -> tuple[Diag
                            initial=initial, library=library, data=str(data))
     ctx.unmapped = unmapped_columns(meas, smap)
     ctx.unmapped_values = {c: np.asarray(meas.columns[c], dtype=float) for c in ctx.unmapped}
+    if unmapped_units is not None:
+        unmapped_units.update({c: meas.units.get(c) for c in ctx.unmapped})
     return ctx, smap
 
 
@@ -226,7 +234,8 @@ def run_diagnosis(system: str | Path, data: str | Path, map_file: str | Path | N
     sdir = system_dir(system)
     mpath = Path(map_file) if map_file else default_map(sdir)
     library = library_for_system(sdir) if effects is None else load_effects(effects)
-    ctx, smap = _context(sdir, data, mpath, library, segment)
+    column_units: dict = {}
+    ctx, smap = _context(sdir, data, mpath, library, segment, column_units)
     if config is None:
         t = ctx.time
         dt = float((t[-1] - t[0]) / (t.size - 1))
@@ -237,6 +246,9 @@ def run_diagnosis(system: str | Path, data: str | Path, map_file: str | Path | N
             config = config_from_settings({"train_fraction": smap.train_fraction, "test_fraction": test}, config)
     extension = load_extension(ctx)
     sim = _simulator(ctx, backend, extension)
+    paths = _input_paths(ctx, sim, backend, smap, column_units, config.max_lag)
+    if paths is not None and paths.simulator is not None:
+        sim, library = paths.simulator, paths.library(library)
     metadata = dict(getattr(sim, "metadata", {}) or {})
     workers = workers or getattr(sim, "default_workers", 1)
     units = {b.variable: b.si_unit for b in smap.outputs}
@@ -245,6 +257,13 @@ def run_diagnosis(system: str | Path, data: str | Path, map_file: str | Path | N
                             **{f"unmapped {c}": v for c, v in ctx.unmapped_values.items()}},
                     config=config, progress=progress,
                     system=ctx.name, extension=extension, metadata=metadata, units=units, workers=workers)
+    if paths is not None:
+        diag.input_paths = paths.describe()
+        diag.notes.extend(paths.notes)
+        found = [k for k in diag.final.values if is_path_parameter(k)] if diag.steps else []
+        if found:
+            diag.notes.append("the input paths found are signals, not FMU parameters: fitted.ssv leaves out "
+                              + ", ".join(f"`{k}`" for k in found) + " (validate does not apply them)")
     if ctx.unmapped:
         diag.notes.append("columns of the record that no MAP entry uses (not simulated, not compared; the "
                           "residual's cross-correlation with each and its rate is in the residual table as "
@@ -264,9 +283,21 @@ def write_fitted(diag: Diagnosis, path: str | Path) -> Path:
     """``fitted.ssv``: the parameters the final model of `diag` sets differently from the system (SI)."""
     from stewartsim.system.ssp import write_ssv
 
-    values = dict(diag.steps[-1].values) if diag.steps else {}
+    values = {k: v for k, v in (diag.steps[-1].values if diag.steps else {}).items() if not is_path_parameter(k)}
     return write_ssv({k: float(v) for k, v in sorted(values.items())}, path,
                      name=f"{diag.system} fitted: " + (" + ".join(diag.effects) or "no effect added"))
+
+
+def _input_paths(ctx: DiagnosisContext, sim, backend: str, smap, units: dict, max_lag: int):
+    """The record's input-path candidates (:func:`stewartsim.diagnosis.inputs.input_paths`), or None."""
+    from stewartsim.diagnosis.inputs import input_paths
+
+    def make(inputs):
+        return FmuSimulator(ctx.system_dir, inputs, list(sim.outputs), time=ctx.time, parameters=ctx.initial)
+
+    used = [b.variable for b in list(smap.inputs) + list(smap.outputs)]
+    return input_paths(sim, ctx.system, ctx.unmapped_values, units, ctx.time, make=make if backend == "fmu" else None,
+                       inputs=ctx.inputs, used=used, max_lag=max_lag)
 
 
 def _short(name: str) -> str:

@@ -7,7 +7,11 @@ S explains a fraction of the residual energy beyond what the model's own slots e
 candidates are ranked by it. A candidate whose S lies in the span of the model's (R^2 above
 ``collinear``) is indistinguishable from the model and is not fitted; two candidates whose
 sensitivities lie in each other's span are indistinguishable from each other
-(:func:`equivalent`).
+(:func:`equivalent`). With more candidate columns than ``sparse_above`` (a library of every
+marked effect, per leg), :func:`stewartsim.diagnosis.selection.select` then picks the few
+that explain the residual together (orthogonal matching pursuit over all columns at once),
+names look-alikes and breaks a Coulomb-vs-delay tie on the velocity-sign evidence; only
+its picks stay "screened".
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
+from stewartsim.diagnosis import selection
 from stewartsim.diagnosis.engine import Model, Slot
 from stewartsim.diagnosis.result import Candidate
 
@@ -137,6 +142,8 @@ def screen(eng: Engine, ev: Evaluation) -> tuple[list[Candidate], dict]:
         if cols:  # the model's own slots move too in the joint regression: a start for the fit
             gamma = np.linalg.lstsq(B, r0 - S @ beta, rcond=None)[0]
             eng.start_moves[e.name] = {s_.key: float(g) for s_, g in zip(used, gamma)}
+    if sum(p.shape[1] for p in perp.values()) > eng.cfg.sparse_above:  # many candidates: pick them together
+        selection.select(eng, ev, cands, perp, r_perp, rss0)
     return cands, perp
 
 

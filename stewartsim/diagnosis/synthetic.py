@@ -52,6 +52,8 @@ __all__ = [
     "SensorNoise",
     "Channel",
     "SyntheticRecord",
+    "Excitation",
+    "random_multisine",
     "reference_ripple",
     "check_effects",
     "generate",
@@ -114,6 +116,43 @@ class Channel:
     drives: tuple[str, ...] = ()
 
 
+@dataclass(frozen=True)
+class Excitation:
+    """A recorded column that also enters the loop at an additive input, which the MAP does not name.
+
+    The run adds ``gain * values(t - lag)`` to `target` (an additive input such as
+    ``servo.disturbance[3].force``); the record gets `values` as the column `column`, written
+    in `unit` and left out of the MAP: the input path the diagnosis must find
+    (:mod:`stewartsim.diagnosis.inputs`).
+
+    Attributes
+    ----------
+    column : str
+    unit : str
+        Unit written in the file (one of :data:`stewartsim.data.measurements.UNITS`).
+    values : ndarray, shape (n,)
+        SI.
+    target : str
+        ``instance.variable`` of the additive input.
+    gain : float
+        Target (SI) per column (SI).
+    lag : float, s
+    """
+
+    column: str
+    unit: str
+    values: np.ndarray
+    target: str
+    gain: float
+    lag: float = 0.0
+
+    def signal(self, time: np.ndarray) -> np.ndarray:
+        """What the run adds at the target: ``gain * values(t - lag)``, SI."""
+        from stewartsim.diagnosis.inputs import shifted
+
+        return self.gain * shifted(np.asarray(self.values, dtype=float), np.asarray(time, dtype=float), self.lag)
+
+
 @dataclass
 class SyntheticRecord:
     """A generated measurement and its truth.
@@ -132,6 +171,8 @@ class SyntheticRecord:
         Noise-free simulated outputs (every variable the simulator returned -> SI).
     description : str
     seed : int
+    excitations : list of Excitation
+        Columns written to the file but not the MAP, which entered the run at an additive input.
     """
 
     time: np.ndarray
@@ -143,6 +184,7 @@ class SyntheticRecord:
     clean: dict = field(default_factory=dict)
     description: str = ""
     seed: int = 0
+    excitations: list = field(default_factory=list)
 
     def measured(self) -> dict[str, np.ndarray]:
         """Compared output variable -> measured values in SI."""
@@ -164,7 +206,7 @@ class SyntheticRecord:
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
         csv_path, map_path = d / f"{name}.csv", d / f"{name}.map.toml"
-        cols = [c for c in self.inputs] + [c for c in self.outputs]
+        cols = [c for c in self.inputs] + [c for c in self.outputs] + [c for c in self.excitations]
         # a dimensionless column goes without a unit: "x [1]" would read as the index of x
         header = ["t [s]"] + [f"{c.column} [{c.unit}]" if c.unit != "1" else c.column for c in cols]
         data = np.column_stack([self.time] + [self.columns[c.column] for c in cols])
@@ -177,7 +219,9 @@ class SyntheticRecord:
         atomic_write(csv_path, write_csv)
         lines = [f"# MAP of {csv_path.name}: {self.description}",
                  "# (the truth, for the tests only, never read by the diagnosis: "
-                 + ", ".join(f"{k} = {list(v)}" for k, v in self.truth.items()) + ")",
+                 + ", ".join([f"{k} = {list(v)}" for k, v in self.truth.items()]
+                             + [f"column {e.column} -> {e.target}: gain {e.gain!r}, lag {e.lag!r} s"
+                                for e in self.excitations]) + ")",
                  "[data]", 'time = "t"', 'time_unit = "s"', "", "[inputs]"]
         for c in self.inputs:
             for var in (c.variable,) + tuple(c.drives):
@@ -189,6 +233,40 @@ class SyntheticRecord:
         atomic_write(map_path, lambda f: f.write("\n".join(lines)))
         return csv_path, map_path
 
+
+
+def random_multisine(time: np.ndarray, rms: float, band: tuple[float, float], *, lines: int = 20,
+                     seed: int = 0) -> np.ndarray:
+    """A random-phase multisine: `lines` sines of equal amplitude, log-spaced over `band`, scaled to `rms`.
+
+    An excitation for an input path (:class:`Excitation`): broadband, bounded (crest factor
+    about 2 to 3) and reproducible from `seed`.
+
+    Parameters
+    ----------
+    time : ndarray, shape (n,), s
+    rms : float
+        RMS of the result, in the unit wanted.
+    band : (float, float), Hz
+    lines : int
+    seed : int
+
+    Examples
+    --------
+    >>> t = 1e-3 * np.arange(5000)
+    >>> x = random_multisine(t, 0.5, (0.5, 20.0), seed=3)
+    >>> round(float(np.sqrt(np.mean(x ** 2))), 6)
+    0.5
+    """
+    lo, hi = band
+    if not (0 < lo < hi) or lines < 1 or not rms > 0:
+        raise InputError(f"multisine: need 0 < band[0] < band[1], lines >= 1 and rms > 0; got band = {band!r}, "
+                         f"lines = {lines!r}, rms = {rms!r}")
+    rng = np.random.default_rng(seed)
+    t = np.asarray(time, dtype=float) - float(time[0])
+    f = np.geomspace(lo, hi, lines)
+    x = np.sin(2 * np.pi * f[:, None] * t[None, :] + rng.uniform(0, 2 * np.pi, lines)[:, None]).sum(axis=0)
+    return rms * x / float(np.sqrt(np.mean(x ** 2)))
 
 
 def reference_ripple(amplitude: float, frequency: float) -> Callable[[np.ndarray], np.ndarray]:
@@ -231,7 +309,7 @@ def generate(make_simulator: Callable[[dict], object], library: EffectLibrary, e
              output_channels: Sequence[Channel], seed: int = 0, noise: bool = True,
              base: Mapping[str, float] | None = None,
              disturbance: Callable[[np.ndarray], np.ndarray] | None = None,
-             description: str = "") -> SyntheticRecord:
+             description: str = "", excitations: Sequence[Excitation] = ()) -> SyntheticRecord:
     """Run a system with `effects` on and record it like a measurement.
 
     Parameters
@@ -257,6 +335,9 @@ def generate(make_simulator: Callable[[dict], object], library: EffectLibrary, e
     disturbance : callable, optional
         ``disturbance(time)`` added to every input the simulator sees (the logged
         inputs stay clean): an effect outside every library.
+    excitations : sequence of Excitation
+        Columns recorded beside the channels (not in the MAP), each also added at its
+        additive input in the run (:meth:`Excitation.signal`): input paths.
     """
     truth = check_effects(effects, library)
     time = np.asarray(time, dtype=float)
@@ -264,6 +345,11 @@ def generate(make_simulator: Callable[[dict], object], library: EffectLibrary, e
     if disturbance is not None:
         d = disturbance(time)
         sim_inputs = {k: v + d for k, v in sim_inputs.items()}
+    for e in excitations:
+        if np.shape(e.values) != time.shape:
+            raise InputError(f"excitation {e.column!r} has {np.size(e.values)} samples, the record {time.size}")
+        x = e.signal(time)
+        sim_inputs[e.target] = sim_inputs[e.target] + x if e.target in sim_inputs else x
     sim = make_simulator(sim_inputs)
     nominal = {p: sim.nominal(p) for p in library.parameters if sim.supports(p)}
     nominal.update(base or {})
@@ -284,9 +370,14 @@ def generate(make_simulator: Callable[[dict], object], library: EffectLibrary, e
         if noise:
             y = c.noise.apply(y, rng)
         columns[c.column] = y / UNITS[c.unit][1]
+    for e in excitations:
+        columns[e.column] = np.asarray(e.values, dtype=float) / UNITS[e.unit][1]
     what = ", ".join(f"{k} = {list(v)}" for k, v in truth.items()) or "no effect"
     if disturbance is not None:
         what += ", plus a disturbance outside the library"
+    if excitations:
+        what += ", input paths " + ", ".join(f"{e.column} -> {e.target}" for e in excitations)
     return SyntheticRecord(time=time, columns=columns, inputs=list(input_channels), outputs=list(output_channels),
                            truth=truth, overrides=overrides, clean=clean,
-                           description=description or f"synthetic record ({what}), seed {seed}", seed=seed)
+                           description=description or f"synthetic record ({what}), seed {seed}", seed=seed,
+                           excitations=list(excitations))

@@ -9,7 +9,8 @@ Call order::
 
 :func:`tune_system` searches the gains on the SPEC tightened by its margin
 (:mod:`stewartsim.tuning.search`), rechecks the optimum on the exact discrete model, and
-runs the present and the tuned gains in the co-simulation (:mod:`stewartsim.tuning.verify`).
+runs the present and the tuned gains in the co-simulation (:mod:`stewartsim.tuning.verify`;
+the runs reuse their FMU instances, :func:`~stewartsim.tuning.runs.reuse_executions`).
 A :class:`Reference` (a study's published gains, from ``stewartsim.studies.<name>.tuning``)
 adds the comparison with them.
 
@@ -26,7 +27,7 @@ from typing import Protocol
 
 from stewartsim.errors import EXIT_INFEASIBLE, InputError
 from stewartsim.tuning.metrics import loop_metrics
-from stewartsim.tuning.runs import heave_map
+from stewartsim.tuning.runs import heave_map, reuse_executions
 from stewartsim.tuning.search import SearchResult, infeasible_message, search_gains
 from stewartsim.tuning.spec import TunePlan, check_spec
 from stewartsim.tuning.system import LoopSetup
@@ -154,14 +155,15 @@ def tune_system(setup: LoopSetup, plan: TunePlan, log=None,
     designs = [setup.design] + ([tuned_design] if tuned_design is not None else [])
     duration = step_duration(setup, plan, designs)
     heave = None
-    if setup.drive == "trajectory":
-        sc = spec.signals
-        heave = heave_map(setup, max(plan.large_step_factor * sc.step_amplitude, sc.step_amplitude,
-                                     sc.sine_amplitude))
-    current = evaluate_gains(setup, plan, "current", setup.design, duration, log, heave)
-    tuned = (evaluate_gains(setup, plan, "tuned", tuned_design, duration, log, heave)
-             if tuned_design is not None else None)
-    figures = reference.figures(setup, plan, current, duration, heave) if reference is not None else None
+    with reuse_executions():   # every co-simulation below resets kept FMU instances
+        if setup.drive == "trajectory":
+            sc = spec.signals
+            heave = heave_map(setup, max(plan.large_step_factor * sc.step_amplitude, sc.step_amplitude,
+                                         sc.sine_amplitude))
+        current = evaluate_gains(setup, plan, "current", setup.design, duration, log, heave)
+        tuned = (evaluate_gains(setup, plan, "tuned", tuned_design, duration, log, heave)
+                 if tuned_design is not None else None)
+        figures = reference.figures(setup, plan, current, duration, heave) if reference is not None else None
     if tuned is None:
         status, verification = EXIT_INFEASIBLE, "not tuned: " + message
     else:

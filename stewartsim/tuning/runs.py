@@ -1,7 +1,11 @@
 """Co-simulation runs of a tuned leg: steps, sines and the system's own trajectory, at the loop's samples.
 
-Each run builds a fresh :class:`~stewartsim.master.execution.Execution` of the whole
-system with a gain set (and, for "limits off", the system's limits opened), drives the
+Each run is an :class:`~stewartsim.master.execution.Execution` of the whole system with a
+gain set (and, for "limits off", the system's limits opened): a fresh one, or within
+:func:`reuse_executions` (what :func:`~stewartsim.tuning.pipeline.tune_system` runs in)
+one kept per system, recorded variables and scenario inputs and
+:meth:`~stewartsim.master.execution.Execution.reset` with the run's parameters and stop
+time (the bits of fresh FMU instances, without instantiating them again). It drives the
 leg's setpoint and records it at the controller's samples as a :class:`Run`. The setpoint
 is driven by a :class:`~stewartsim.master.scenario.Scenario` when no connection feeds it,
 else through the system's Trajectory as a heave (``z``) offset or sine scaled so that the
@@ -16,6 +20,7 @@ one of the linear model (``r_k`` acts on ``[t_k, t_(k+1))``).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 from dataclasses import dataclass, field
@@ -31,7 +36,7 @@ from stewartsim.system.ssp import load_system
 from stewartsim.tuning.loops import LoopModel
 from stewartsim.tuning.system import LoopSetup
 
-__all__ = ["Run", "simulate_step", "simulate_sine", "simulate_trajectory", "heave_map",
+__all__ = ["Run", "reuse_executions", "simulate_step", "simulate_sine", "simulate_trajectory", "heave_map",
            "discrete_position", "command_as_position"]
 
 _DOFS = ("x", "y", "z", "roll", "pitch", "yaw")
@@ -107,19 +112,100 @@ def _smoothstep(t: np.ndarray, duration: float) -> np.ndarray:
     return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
 
 
+class _SwappedScenario:
+    """A scenario whose samples come from the run's own: a kept execution takes its scenario
+    before setup, each run brings another (:meth:`use` before the reset)."""
+
+    def __init__(self, first: Scenario):
+        self.current = first
+        self.scenario = Scenario(first.variables, lambda times: self.current.sample(times),
+                                 first.start_time, first.end_time, first.description)
+
+    def use(self, scenario: Scenario) -> None:
+        self.current = scenario
+        sc = self.scenario
+        sc.start_time, sc.end_time, sc.description = scenario.start_time, scenario.end_time, scenario.description
+
+
+#: the kept executions while :func:`reuse_executions` is on: key -> (Execution, Recorder, _SwappedScenario)
+_KEPT: dict | None = None
+
+
+@contextlib.contextmanager
+def reuse_executions():
+    """Within it, runs of the same system, recorded variables and scenario inputs reuse one execution.
+
+    The execution is set up by the first such run and reset (``fmi2Reset`` / ``fmi3Reset``,
+    the system's parameters with the run's overrides, the run's stop time and scenario) for
+    each later one: the same results as fresh instances without instantiating the FMUs
+    again. A run that fails closes its execution (the next one builds a new one); every
+    kept execution is closed on leaving. Nested uses share the outer one's.
+
+    Example
+    -------
+    >>> with reuse_executions():                     # doctest: +SKIP
+    ...     a = simulate_step(setup, design, 1e-3, "on", 0.5)
+    ...     b = simulate_step(setup, design, 2e-3, "on", 0.5)   # the same FMU instances
+    """
+    global _KEPT
+    if _KEPT is not None:
+        yield
+        return
+    _KEPT = {}
+    try:
+        yield
+    finally:
+        kept, _KEPT = _KEPT, None
+        for ex, _, _ in kept.values():
+            ex.close()
+
+
+def _kept_execution(setup: LoopSetup, stop: float, record: list[str], scenario: Scenario | None):
+    """``(key, execution, recorder)`` kept for this system, record and scenario inputs, set up and
+    with `scenario`'s samples (the caller resets it with the run's parameters)."""
+    key = (str(setup.origin), tuple(record), None if scenario is None else tuple(scenario.variables))
+    if key not in _KEPT:
+        ex = Execution(load_system(setup.origin))
+        swapped = _SwappedScenario(scenario) if scenario is not None else None
+        try:
+            if swapped is not None:
+                ex.set_scenario(swapped.scenario)
+            rec = ex.add_observer(Recorder(record))
+            ex.setup(stop_time=stop)
+        except BaseException:
+            ex.close()
+            raise
+        _KEPT[key] = (ex, rec, swapped)
+    ex, rec, swapped = _KEPT[key]
+    if swapped is not None:
+        swapped.use(scenario)
+    return key, ex, rec
+
+
 def _execute(setup: LoopSetup, parameters: Mapping[str, Any], stop: float, record: list[str],
              scenario: Scenario | None = None) -> tuple[dict[str, np.ndarray], dict]:
-    system = load_system(setup.origin)
-    ex = Execution(system, parameters=dict(parameters))
+    if _KEPT is None:
+        system = load_system(setup.origin)
+        ex = Execution(system, parameters=dict(parameters))
+        try:
+            if scenario is not None:
+                ex.set_scenario(scenario)
+            rec = ex.add_observer(Recorder(record))
+            ex.setup(stop_time=stop)
+            ex.run(stop)
+            meta = ex.metadata()
+        finally:
+            ex.close()
+        return {n: np.array(rec[n]) for n in rec.names}, meta
+    key, ex, rec = _kept_execution(setup, stop, record, scenario)
     try:
-        if scenario is not None:
-            ex.set_scenario(scenario)
-        rec = ex.add_observer(Recorder(record))
-        ex.setup(stop_time=stop)
+        ex.reset(dict(parameters), stop_time=stop)
         ex.run(stop)
         meta = ex.metadata()
-    finally:
+    except BaseException:
         ex.close()
+        del _KEPT[key]
+        raise
     return {n: np.array(rec[n]) for n in rec.names}, meta
 
 

@@ -153,3 +153,16 @@ def test_perfect_fit_does_not_break_the_diagnostics():
     rep = diagnose_residual(y, y, inputs={"u": y})
     assert rep.rmse == 0.0 and rep.fit == 100.0
     assert rep.ljung_box.pvalue == 1.0 and rep.ess.n_eff == 500
+
+
+@pytest.mark.parametrize("n, seed", [(300, 3), (24841, 4)])
+def test_ljung_box_equals_statsmodels_acorr_ljungbox(n, seed):
+    # the FFT autocorrelations give statsmodels' own statistic and p-value, on a white and on
+    # a coloured series (an AR(1) plus a slow drift), at two record lengths
+    from statsmodels.stats.diagnostic import acorr_ljungbox
+    rng = np.random.default_rng(seed)
+    for x in (rng.standard_normal(n), ar1(0.05, n, seed=seed) + np.cumsum(rng.normal(size=n)) * 1e-3):
+        ours = ljung_box(x, lags=17)
+        ref = acorr_ljungbox(x, lags=[17], return_df=True)
+        assert ours.statistic == pytest.approx(float(ref["lb_stat"].iloc[0]), rel=1e-10)
+        assert ours.pvalue == pytest.approx(float(ref["lb_pvalue"].iloc[0]), rel=1e-8, abs=1e-300)

@@ -232,8 +232,16 @@ def test_select_without_and_unknown_names():
     assert "coulomb" not in lib.without(["coulomb", "coulomb_asymmetry"])
     with pytest.raises(KeyError, match="no effect 'stiction'"):
         lib.select(["stiction"])
-    with pytest.raises(ValueError, match="system 'rsps_simulator' has no effect library: write .*effects.toml"):
-        library_for_system(SYSTEMS / "rsps_simulator")
+
+
+
+def test_a_system_without_effects_file_gets_what_its_fmus_mark(tmp_path):
+    lib = library_for_system(SYSTEMS / "rsps_simulator")   # no effects.toml: the marks of its FMUs
+    # two servo instances mark backlash: each candidate is named by its instance, in its FMU's unit
+    assert lib["servo_legs_backlash_6"].unit == "m" and lib["servo_hinges_backlash_6"].unit == "rad"
+    assert lib["servo_hinges_backlash"].parameters == [f"servo_hinges.backlash[{i}].width" for i in range(1, 7)]
+    with pytest.raises(ValueError, match="system 'nothing' has no effect library: write .*effects.toml"):
+        library_for_system(tmp_path / "nothing")
 
 
 def test_display_units_are_for_reports_only():

@@ -101,3 +101,14 @@ def test_slots_of_a_model():
     s = Slot("eff", "offset", 0, 0.1, -1.0, 1.0)
     m.set(s, 0.25)
     assert m.get(s) == 0.25 and m.copy().get(s) == 0.25
+
+
+def test_a_batch_larger_than_the_cache_returns_every_run():
+    """A screening of ~100 candidates runs more models at once than the cache holds."""
+    sim = Counting()
+    eng = engine(sim)
+    offsets = np.linspace(-0.4, 0.4, CACHE_SIZE + 30)
+    outs = eng.run_many([Model([0.0], OrderedDict(offset=[o])) for o in offsets])
+    assert len(outs) == offsets.size and sim.runs == offsets.size
+    for o, out in zip(offsets, outs):
+        assert np.allclose(out["m.y"], 1.5 * U + o)

@@ -82,3 +82,39 @@ def test_bad_effects_are_named():
 
 def test_units_of_a_channel_are_known_units():
     assert Channel("y", "m.y", "mm").unit in UNITS
+
+
+class _Driven:
+    """y = u + d, with d the additive input m.disturbance[1].u (0 when not driven)."""
+
+    outputs = ("m.y",)
+
+    def __init__(self, inputs):
+        self.inputs, self.n = inputs, len(inputs["m.u"])
+
+    def supports(self, p):
+        return False
+
+    def simulate(self, overrides, stop=None):
+        return {"m.y": (self.inputs["m.u"] + self.inputs.get("m.disturbance[1].u", 0.0))[:stop]}
+
+
+def test_an_excitation_enters_the_run_and_the_file_but_not_the_map(tmp_path):
+    from stewartsim.diagnosis.synthetic import Excitation, random_multisine
+
+    t = 1e-3 * np.arange(3000)
+    aux = random_multisine(t, 0.2, (1.0, 30.0), seed=2)
+    assert np.sqrt(np.mean(aux ** 2)) == pytest.approx(0.2)
+    ex = Excitation("aux", "mm", aux, "m.disturbance[1].u", gain=2.5, lag=3e-3)
+    rec = generate(_Driven, LINE, {}, time=t, inputs={"m.u": np.zeros(t.size)},
+                   input_channels=[Channel("u", "m.u", "1")], output_channels=[Channel("y", "m.y", "1")],
+                   noise=False, excitations=[ex])
+    # the run saw 2.5 aux(t - 3 ms); the file holds aux in mm (1000 x its SI value)
+    assert rec.clean["m.y"][100:] == pytest.approx(2.5 * aux[97:-3], abs=1e-12)
+    assert rec.columns["aux"] == pytest.approx(1e3 * aux)
+    csv, mp = rec.write(tmp_path, "driven")
+    assert csv.read_text().splitlines()[1] == "t [s],u,y,aux [mm]"
+    text = mp.read_text()
+    assert '"aux"' not in text and "column aux -> m.disturbance[1].u: gain 2.5, lag 0.003 s" in text
+    meas, smap = load_mapped(csv, mp)
+    assert meas["aux"] == pytest.approx(aux, abs=1e-12) and "aux" not in smap.columns

@@ -19,13 +19,13 @@ Example
 
 from __future__ import annotations
 
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import numpy as np
 
 from stewartsim.diagnosis.effects import EffectLibrary, library_for_system
 from stewartsim.diagnosis.simulator import FmuSimulator
-from stewartsim.diagnosis.synthetic import Channel, SensorNoise, SyntheticRecord, generate
+from stewartsim.diagnosis.synthetic import Channel, Excitation, SensorNoise, SyntheticRecord, generate
 from stewartsim.errors import InputError
 from stewartsim.paths import SYSTEMS
 from stewartsim.studies.emps.diagnosis import EmpsNumpySimulator
@@ -107,7 +107,7 @@ def reference_trajectory(duration: float = 8.0, dt: float = 1e-3, *, seed: int =
 def emps_record(effects: Mapping[str, object], *, duration: float = 8.0, dt: float = 1e-3, seed: int = 0,
                 noise: bool = True, nominal: EmpsParameters = EMPS_NOMINAL, backend: str = "numpy",
                 library: EffectLibrary | None = None, disturbance=None, reference: np.ndarray | None = None,
-                delay_samples: int = 0) -> SyntheticRecord:
+                delay_samples: int = 0, excitations: Sequence[Excitation] = ()) -> SyntheticRecord:
     """A synthetic EMPS bench record with `effects` on (see the module docstring).
 
     Parameters
@@ -132,11 +132,17 @@ def emps_record(effects: Mapping[str, object], *, duration: float = 8.0, dt: flo
         The reference qg, m; default :func:`reference_trajectory`.
     delay_samples : int
         Base output delay of the numpy simulator (0: as the master does).
+    excitations : sequence of Excitation
+        Recorded columns the MAP does not name that also enter the loop at an additive input
+        (``controller.disturbance[1].drive``, V, or ``servo.disturbance[1].force``, N): input
+        paths (fmu backend only).
     """
     lib = library or library_for_system(SYSTEMS / "emps")
     qg = reference_trajectory(duration, dt, seed=seed) if reference is None else np.asarray(reference, dtype=float)
     time = dt * np.arange(qg.size)
     q0 = float(qg[0])
+    if excitations and backend != "fmu":
+        raise InputError(f"excitations need the fmu backend (the additive inputs are the FMUs'), got {backend!r}")
     if backend == "numpy":
         def make(inp):
             return EmpsNumpySimulator(inp["controller.setpoint[1]"], nominal, dt=dt, kp=KP, kv=KV, gtau=GTAU,
@@ -156,6 +162,6 @@ def emps_record(effects: Mapping[str, object], *, duration: float = 8.0, dt: flo
         raise InputError(f"backend must be 'numpy' or 'fmu', got {backend!r}")
     return generate(make, lib, effects, time=time, inputs={"controller.setpoint[1]": qg},
                     input_channels=EMPS_INPUTS, output_channels=EMPS_CHANNELS, seed=seed, noise=noise, base=base,
-                    disturbance=disturbance,
+                    disturbance=disturbance, excitations=excitations,
                     description=f"synthetic EMPS record, {backend} backend, effects "
                                 f"{', '.join(f'{k} = {v}' for k, v in effects.items()) or 'none'}, seed {seed}")

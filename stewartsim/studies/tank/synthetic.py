@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import numpy as np
 
 from stewartsim.diagnosis.effects import EffectLibrary, library_for_system
 from stewartsim.diagnosis.simulator import FmuSimulator
-from stewartsim.diagnosis.synthetic import Channel, SensorNoise, SyntheticRecord, generate
+from stewartsim.diagnosis.synthetic import Channel, Excitation, SensorNoise, SyntheticRecord, generate
 from stewartsim.paths import SYSTEMS
 
 __all__ = ["TANK_CHANNELS", "MULTI_AXIS", "tank_record"]
@@ -55,7 +55,8 @@ MULTI_AXIS = {"trajectory.z.amplitude": 0.05, "trajectory.z.frequency": 0.37,
 def tank_record(effects: Mapping[str, object], *, duration: float = 4.0, seed: int = 0, noise: bool = True,
                 base: Mapping[str, float] | None = None, library: EffectLibrary | None = None,
                 system: str | Path | None = None,
-                excitation: Mapping[str, float] | None = None) -> SyntheticRecord:
+                excitation: Mapping[str, float] | None = None,
+                excitations: Sequence[Excitation] = ()) -> SyntheticRecord:
     """A synthetic Tank Simulator record with `effects` on, through the co-simulation master.
 
     The command is the trajectory of `system` (systems/tank_simulator: the yaw sine of paper
@@ -82,6 +83,9 @@ def tank_record(effects: Mapping[str, object], *, duration: float = 4.0, seed: i
         Parameter overrides of the command source (e.g. ``{"trajectory.roll.amplitude": 0.1}``)
         for a richer motion than the paper's yaw sine: effects that only a multi-axis motion
         tells apart (the joint position errors) need one. Use :data:`MULTI_AXIS`.
+    excitations : sequence of Excitation
+        Recorded columns the MAP does not name that also enter the loop at an additive input
+        (e.g. ``servo.disturbance[3].force``, N, a force on leg 3): input paths.
     """
     # the command: the paper's yaw sine as systems/tank_simulator's trajectory gives it
     ins, outs = TANK_CHANNELS["inputs"], TANK_CHANNELS["outputs"]
@@ -105,7 +109,7 @@ def tank_record(effects: Mapping[str, object], *, duration: float = 4.0, seed: i
 
     base = {} if base is None else dict(base)
     rec = generate(make, lib, effects, time=time, inputs=drive, input_channels=ins, output_channels=outs,
-                   seed=seed, noise=noise, base=base,
+                   seed=seed, noise=noise, base=base, excitations=excitations,
                    description=f"synthetic Tank Simulator record, effects "
                                f"{', '.join(f'{k} = {v}' for k, v in effects.items()) or 'none'}, seed {seed}")
     return rec
