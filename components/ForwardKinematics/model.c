@@ -2,10 +2,12 @@
  *
  * With the screw coupling of paper 000, leg i is as long as
  *
- *   l_i(pose) = l_i,home + q_i + hand * (psi_i(pose) - psi_i,home) / (2 pi) * Da
+ *   l_i(pose) = l_i,home + q_i + d_i + hand * (psi_i(pose) - psi_i,home) / (2 pi) * Da_i
  *
- * so the pose solves r_i(pose) = |L_i(pose)| - c (psi_i(pose) - psi_i,home) - l_i,home - q_i = 0
- * with c = hand Da / (2 pi). Newton-Raphson with the analytic Jacobian
+ * so the pose solves r_i(pose) = |L_i(pose)| - c_i (psi_i(pose) - psi_i,home) - l_i,home - d_i - q_i = 0
+ * with c_i = hand Da_i / (2 pi), Da_i = screw.lead + leg[i].screw_lead_error and d_i the leg's
+ * length offset (leg[i].length_offset, not seen by the encoder). The joint position errors
+ * of geometry.toml enter the geometry (platform_home's cache). Newton-Raphson with the analytic Jacobian
  * J = d|L|/dpose - c dpsi/dpose (common/platform.c: the length and twist rows of a leg in
  * one pass, factorised in place and reused for the pose rates; the geometry and the
  * neutral legs come from platform_home's cache), warm-started from the previous
@@ -34,20 +36,32 @@ static void write_pose(ModelInstance *comp, const double pose[6], const double r
     M(rate_roll) = rate[3]; M(rate_pitch) = rate[4]; M(rate_yaw) = rate[5];
 }
 
-/* Leg residuals at `pose` (and the legs, the rotation): 0, or platform_legs' code. With
- * c == 0 the twist does not enter the residual (c (psi - psi_home) is +-0 exactly) and is
- * left to the caller, for the legs at the solution only. */
-static int residuals(ModelInstance *comp, const PlatformHome *ph, double c, const double pose[6],
-                     Rotation *rot, LegState legs[N_LEGS], double r[N_LEGS], double *worst_r) {
+/* The screw coupling of every leg, c_i = hand (Da + lead error_i) / 2 pi: true when
+ * any c_i is not 0 (the twist enters a residual). */
+static bool coupling(ModelInstance *comp, double c[N_LEGS]) {
+    bool twist = false;
+    for (int i = 0; i < N_LEGS; i++) {
+        c[i] = M(screw_hand) * (M(screw_lead) + M(screw_lead_error[i])) / TWO_PI;
+        if (c[i] != 0) twist = true;
+    }
+    return twist;
+}
+
+/* Leg residuals at `pose` (and the legs, the rotation): 0, or platform_legs' code.
+ * `home` is l_i,home + the leg's length offset. Without `twist` (every c_i == 0) the twist
+ * does not enter the residual (c (psi - psi_home) is +-0 exactly) and is left to the
+ * caller, for the legs at the solution only. */
+static int residuals(ModelInstance *comp, const PlatformHome *ph, const double c[N_LEGS],
+                     bool twist, const double home[N_LEGS], const double pose[6], Rotation *rot,
+                     LegState legs[N_LEGS], double r[N_LEGS], double *worst_r) {
     rotation_frame(&pose[3], rot);
-    const bool twist = c != 0;
     int bad = platform_legs_state(&ph->p, pose, rot, legs, twist);
     if (bad) return bad;
     double worst = 0;
     for (int i = 0; i < N_LEGS; i++) {
         double l = legs[i].length;
-        if (twist) l -= c * (legs[i].psi - ph->home_psi[i]);
-        r[i] = l - ph->home_length[i] - M(actuator_position[i]);
+        if (c[i] != 0) l -= c[i] * (legs[i].psi - ph->home_psi[i]);
+        r[i] = l - home[i] - M(actuator_position[i]);
         double e = fabs(r[i]);
         if (e > worst) worst = e;  /* fmax(worst, e) without the libm call */
     }
@@ -58,13 +72,15 @@ static int residuals(ModelInstance *comp, const PlatformHome *ph, double c, cons
 /* J = d|L|/dpose - c dpsi/dpose at the legs (one pass per leg), factorised in place;
  * false when singular */
 static bool factorise(const PlatformHome *ph, const Rotation *rot, const LegState legs[N_LEGS],
-                      double c, double J[N_LEGS][6], int piv[6]) {
-    platform_jacobian_at(&ph->p, rot, legs, c, J);
+                      const double c[N_LEGS], double J[N_LEGS][6], int piv[6]) {
+    platform_jacobian_legs(&ph->p, rot, legs, c, J);
     return lu6(J, piv);
 }
 
 static Status solve(ModelInstance *comp, const PlatformHome *ph, double h) {
-    const double c = M(screw_hand) * M(screw_lead) / TWO_PI;
+    double c[N_LEGS], home[N_LEGS];
+    const bool twist = coupling(comp, c);
+    for (int i = 0; i < N_LEGS; i++) home[i] = ph->home_length[i] + M(leg_length_offset[i]);
     const double tolerance = M(tolerance);
     const int max_iterations = M(max_iterations);
     Rotation rot;
@@ -84,7 +100,7 @@ static Status solve(ModelInstance *comp, const PlatformHome *ph, double h) {
     int it = 0, bad = 0;
     double worst_r = INFINITY;
     for (;;) {
-        bad = residuals(comp, ph, c, pose, &rot, legs, r, &worst_r);
+        bad = residuals(comp, ph, c, twist, home, pose, &rot, legs, r, &worst_r);
         if (bad) break;
         if (worst_r < tolerance || it >= max_iterations) break;
         it++;
@@ -140,7 +156,7 @@ static Status solve(ModelInstance *comp, const PlatformHome *ph, double h) {
         return log_status(comp, STATUS_DISCARD, "t = %g s: the platform is at a singular pose",
                           comp->time);
     write_pose(comp, pose, rate);
-    if (c == 0) platform_twists(&ph->p, legs);  /* the twist outputs at the solution */
+    if (!twist) platform_twists(&ph->p, legs);  /* the twist outputs at the solution */
     for (int i = 0; i < N_LEGS; i++) {
         M(leg_twist[i]) = legs[i].psi;
         M(leg_length[i]) = legs[i].length;
@@ -153,6 +169,13 @@ Status model_initialize(ModelInstance *comp) {
     Platform p;
     Status status = geometry_from_model(comp, &p);  /* checks; the solve uses the cache */
     check_nonnegative(comp, &status, "screw.lead", M(screw_lead));
+    for (int i = 0; i < N_LEGS; i++) {
+        char name[40];
+        snprintf(name, sizeof(name), "leg[%d].screw_lead_error", i + 1);
+        check_finite(comp, &status, name, M(screw_lead_error[i]));
+        snprintf(name, sizeof(name), "leg[%d].length_offset", i + 1);
+        check_finite(comp, &status, name, M(leg_length_offset[i]));
+    }
     check_positive(comp, &status, "solver.tolerance", M(tolerance));
     if (M(screw_hand) != 1 && M(screw_hand) != -1)
         status = log_status(comp, STATUS_ERROR, "parameter screw.hand = %d must be +1 or -1",

@@ -393,3 +393,117 @@ def test_block_get_and_set_behave_as_one_value_at_a_time(version):
         fk.set_float64(inputs[6:] + fk.refs(["pose.x"]), [0.0] * 7)
     assert "pose.x" in str(err.value)
     fk.close()
+
+
+# ---- the mechanism's own errors: joint positions, leg-length offsets, per-screw lead ---------
+
+def _legs_built(pose, errors):
+    """Lengths and twists (atan2) of the Table I platform whose joints are moved by
+    `errors` ({"base_radial", "base_height", "platform_radial", "platform_height"}: six
+    values each, m), at `pose`: written from the geometry, independently of platform.c."""
+    e = {k: np.asarray(errors.get(k, np.zeros(6)), float)
+         for k in ("base_radial", "base_height", "platform_radial", "platform_height")}
+    a, b = np.radians(BASE_DEG), np.radians(PLAT_DEG)
+    A = np.stack([(RA + e["base_radial"]) * np.cos(a), (RA + e["base_radial"]) * np.sin(a),
+                  e["base_height"]], 1)
+    B = np.stack([(RB + e["platform_radial"]) * np.cos(b), (RB + e["platform_radial"]) * np.sin(b),
+                  e["platform_height"]], 1)
+    gn = np.stack([-np.sin(a), np.cos(a), 0 * a], 1)
+    R = _rot(*pose[3:])
+    gm = np.stack([-np.sin(b), np.cos(b), 0 * b], 1) @ R.T
+    L = pose[:3] + [0, 0, H] + B @ R.T - A
+    lengths = np.linalg.norm(L, axis=1)
+    Z = L / lengths[:, None]
+    xm, xn = np.cross(Z, gm), np.cross(Z, gn)
+    psi = np.arctan2(np.sum(np.cross(xm, xn) * Z, 1), np.sum(xm * xn, 1))
+    return lengths, psi
+
+
+def python_built_pose(q, lead=0.0, lead_error=np.zeros(6), offset=np.zeros(6), errors=None):
+    """The pose of the built mechanism at actuator travels q: legs homed to the nominal
+    lengths (and twists), l_i = l_i,home + q_i + offset_i + (Da + lead_error_i) / 2pi
+    (psi_i - psi_i,home), on the geometry with the joint errors."""
+    home_l, home_psi = _legs_built(np.zeros(6), {})
+    c = (lead + np.asarray(lead_error)) / (2 * np.pi)
+
+    def residual(p):
+        l, psi = _legs_built(p, errors or {})
+        return l - c * (psi - home_psi) - home_l - offset - q
+
+    return least_squares(residual, np.zeros(6), xtol=1e-15, ftol=1e-15, gtol=1e-15).x
+
+
+def _fk_pose(version, q, parameters):
+    fk = started("ForwardKinematics", version, **parameters)
+    try:
+        fk.set_float64(fk.refs([f"actuator[{i}].position" for i in LEGS]), q)
+        fk.set({"solver.cold_start": True})
+        fk.step(0.0, 1e-3)
+        return np.array(fk.get_float64(fk.refs([f"pose.{n}" for n in POSE])))
+    finally:
+        fk.close()
+
+
+def _joint(kind, joint, value):
+    v = np.zeros(6)
+    v[joint - 1] = value
+    return {kind: v}
+
+
+# (parameter, value, its kind in the Python model, the joint or leg)
+MECHANISM_ERRORS = [
+    ("geometry.base_joint[2].radial_error", 3e-3, "base_radial", 2),
+    ("geometry.base_joint[5].height_error", -2e-3, "base_height", 5),
+    ("geometry.platform_joint[3].radial_error", -3e-3, "platform_radial", 3),
+    ("geometry.platform_joint[4].height_error", 2e-3, "platform_height", 4),
+    ("leg[6].length_offset", 1e-3, "offset", 6),
+    ("leg[1].screw_lead_error", 1e-3, "lead_error", 1),
+]
+
+
+def _python_case(kind, joint, value, q):
+    v = _joint(kind, joint, value)
+    if kind == "offset":
+        return python_built_pose(q, 0.02, offset=v[kind])
+    if kind == "lead_error":
+        return python_built_pose(q, 0.02, lead_error=v[kind])
+    return python_built_pose(q, 0.02, errors=v)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("name, value, kind, joint", MECHANISM_ERRORS)
+def test_mechanism_errors_move_the_pose_as_the_perturbed_geometry_says(version, name, value, kind, joint):
+    """Each mechanism error of ForwardKinematics (with Da = 0.02 m) gives the pose an
+    independent solve of the built mechanism gives, to 1e-9; the error moves the pose by
+    far more than that, and the same error on the next joint or with the opposite sign
+    would be told apart."""
+    pose = np.array([0.03, -0.02, 0.04, np.radians(3), np.radians(-2), np.radians(10)])
+    home_l, _ = _legs_built(np.zeros(6), {})
+    q = _legs_built(pose, {})[0] - home_l
+    got = _fk_pose(version, q, {"screw.lead": 0.02, name: value})
+    nominal = _fk_pose(version, q, {"screw.lead": 0.02})
+    expected = _python_case(kind, joint, value, q)
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)
+    assert np.max(np.abs(got - nominal)) > 2e-5
+    wrong_joint = _python_case(kind, joint % 6 + 1, value, q)
+    wrong_sign = _python_case(kind, joint, -value, q)
+    assert np.max(np.abs(got - wrong_joint)) > 1e-6 and np.max(np.abs(got - wrong_sign)) > 1e-5
+
+
+def test_a_raised_platform_joint_lowers_the_home_pose_by_its_leg_share():
+    """At q = 0 a platform joint raised by dz lowers the platform: to first order its leg
+    (axis Z_i) constrains Z_i . (dpose-point + dz e_z) = 0, i.e. the pose solves
+    J dpose = -dz Z_i,z e_i with J = d|L|/dpose of the nominal platform at neutral."""
+    dz, joint = 1e-5, 4
+    got = _fk_pose(2, np.zeros(6), {f"geometry.platform_joint[{joint}].height_error": dz})
+    eps = 1e-7
+    J = np.array([(_legs_built(eps * np.eye(6)[k], {})[0] - _legs_built(-eps * np.eye(6)[k], {})[0])
+                  / (2 * eps) for k in range(6)]).T
+    L0 = _legs_built(np.zeros(6), {})[0]
+    zz = H / L0[joint - 1]   # Z_i,z at neutral (the joint planes are H apart)
+    rhs = np.zeros(6)
+    rhs[joint - 1] = -dz * zz
+    first_order = np.linalg.solve(J, rhs)
+    assert got[2] < 0 and np.all(np.isfinite(got))
+    # the rest is of second order in dz: a relative 1e-4 at dz = 1e-5 m
+    np.testing.assert_allclose(got, first_order, rtol=0, atol=1e-4 * np.max(np.abs(first_order)))

@@ -130,7 +130,9 @@ def test_marks_become_shared_and_per_leg_candidates(tmp_path):
 
 def test_tank_marks_give_about_a_hundred_candidates_in_the_fmu_units():
     lib = load_effects_marked(SYSTEMS / "tank_measured")
-    assert 60 <= len(lib) <= 120
+    # 126 today: 90 servo / controller / mechanism candidates and 36 per-joint / per-leg
+    # mechanism errors (radial and height per joint, lead error and length offset per leg)
+    assert 100 <= len(lib) <= 150
     assert lib["backlash_4"].parameters == ["servo.backlash[4].width"] and lib["backlash"].display_unit == "um"
     q = lib["quantisation"]
     assert q.components[0].coefficients == {"controller.quantisation.pulses_per_metre": RECIPROCAL}
@@ -187,3 +189,27 @@ def test_without_a_side_file_the_marks_come_from_the_components_variables_toml(n
                    f'<CoSimulation modelIdentifier="{name}"/><ModelVariables/></fmiModelDescription>')
     marks, where = component_marks(fmu)
     assert marks == want and (where.endswith("variables.toml") or not want)
+
+
+def test_the_mechanism_errors_are_per_joint_and_per_leg_candidates_of_the_forward_kinematics_only():
+    """Joint radius and height errors (base and platform), leg-length offsets and per-screw
+    lead errors: one candidate per joint or leg (no shared one: that is a global parameter
+    already), marked on ForwardKinematics alone (IK and the compensator keep the nominal)."""
+    fk = codegen.load_component(ROOT / "components" / "ForwardKinematics")
+    marks = {m["name"]: m for m in fk.marks}
+    for name, parameter in [("base_joint_radius_error", "geometry.base_joint[{i}].radial_error"),
+                            ("base_joint_height_error", "geometry.base_joint[{i}].height_error"),
+                            ("platform_joint_radius_error", "geometry.platform_joint[{i}].radial_error"),
+                            ("platform_joint_height_error", "geometry.platform_joint[{i}].height_error"),
+                            ("leg_length_offset", "leg[{i}].length_offset"),
+                            ("screw_lead_error", "leg[{i}].screw_lead_error")]:
+        assert marks[name]["parameter"] == parameter and marks[name]["shared"] is False
+    assert marks["platform_joint_height_error"]["bounds"] == [-5e-3, 5e-3]
+    assert codegen.load_component(ROOT / "components" / "InverseKinematics").marks == []
+    lib = load_effects_marked(SYSTEMS / "tank_measured")
+    assert lib["platform_joint_height_error_4"].parameters == ["fk.geometry.platform_joint[4].height_error"]
+    assert lib["screw_lead_error_2"].parameters == ["fk.leg[2].screw_lead_error"]
+    assert lib["leg_length_offset_6"].bounds == (-5e-3, 5e-3)
+    assert "platform_joint_height_error" not in lib and "leg_length_offset" not in lib
+    assert lib["base_joint_radius_error_1"].values([1e-3], {"fk.geometry.base_joint[1].radial_error": 0.0}) == \
+        {"fk.geometry.base_joint[1].radial_error": 1e-3}

@@ -22,6 +22,8 @@ static inline void geometry_platform(ModelInstance *comp, Platform *p) {
     }
     platform_setup(p, M(base_radius), M(platform_radius), M(base_angle), M(platform_angle),
                    M(neutral_height), gb, gp);
+    platform_move_joints(p, M(base_angle), M(platform_angle), M(base_radial_error),
+                         M(base_height_error), M(platform_radial_error), M(platform_height_error));
 }
 
 /* geometry.toml's fields lie in ModelData in the order of PlatformParameters, one after
@@ -34,7 +36,13 @@ _Static_assert(GEOMETRY_AT(platform_radius, platform_radius) && GEOMETRY_AT(neut
                GEOMETRY_AT(gimbal_base_z, gimbal_base_z) &&
                GEOMETRY_AT(gimbal_platform_x, gimbal_platform_x) &&
                GEOMETRY_AT(gimbal_platform_y, gimbal_platform_y) &&
-               GEOMETRY_AT(gimbal_platform_z, gimbal_platform_z),
+               GEOMETRY_AT(gimbal_platform_z, gimbal_platform_z) &&
+               GEOMETRY_AT(base_radial_error, base_radial) &&
+               GEOMETRY_AT(base_height_error, base_height) &&
+               GEOMETRY_AT(platform_radial_error, platform_radial) &&
+               GEOMETRY_AT(platform_height_error, platform_height) &&
+               sizeof(((ModelData *)0)->platform_height_error) ==
+                   sizeof(((PlatformParameters *)0)->platform_height),
                "the geometry parameters of ModelData are not laid out as PlatformParameters");
 #undef GEOMETRY_AT
 

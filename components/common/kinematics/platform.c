@@ -54,6 +54,24 @@ void platform_setup(Platform *p, double base_radius, double platform_radius,
     }
 }
 
+void platform_move_joints(Platform *p, const double base_angle[N_LEGS],
+                          const double platform_angle[N_LEGS], const double base_radial[N_LEGS],
+                          const double base_height[N_LEGS], const double platform_radial[N_LEGS],
+                          const double platform_height[N_LEGS]) {
+    for (int i = 0; i < N_LEGS; i++) {
+        if (base_radial[i] != 0) {
+            p->base[i][0] += base_radial[i] * cos(base_angle[i]);
+            p->base[i][1] += base_radial[i] * sin(base_angle[i]);
+        }
+        if (base_height[i] != 0) p->base[i][2] = base_height[i];
+        if (platform_radial[i] != 0) {
+            p->platform[i][0] += platform_radial[i] * cos(platform_angle[i]);
+            p->platform[i][1] += platform_radial[i] * sin(platform_angle[i]);
+        }
+        if (platform_height[i] != 0) p->platform[i][2] = platform_height[i];
+    }
+}
+
 void rotation_matrix(const double angles[3], double R[3][3]) {
     double cr = cos(angles[0]), sr = sin(angles[0]);
     double cp = cos(angles[1]), sp = sin(angles[1]);
@@ -236,6 +254,8 @@ const PlatformHome *platform_home(const void *raw) {
     }
     platform_setup(&home.p, q->base_radius, q->platform_radius, q->base_angle, q->platform_angle,
                    q->height, gb, gp);
+    /* the home lengths and twists are those of the nominal joints (the legs are homed to
+     * them); the joint errors then move the joints the legs reach */
     const double neutral[6] = {0};
     Leg legs[N_LEGS];
     memset(legs, 0, sizeof(legs));
@@ -243,6 +263,17 @@ const PlatformHome *platform_home(const void *raw) {
     for (int i = 0; i < N_LEGS; i++) {
         home.home_length[i] = legs[i].length;
         home.home_psi[i] = legs[i].psi;
+    }
+    bool moved = false;
+    for (int i = 0; i < N_LEGS; i++)
+        if (q->base_radial[i] != 0 || q->base_height[i] != 0 || q->platform_radial[i] != 0 ||
+            q->platform_height[i] != 0)
+            moved = true;
+    if (moved) {
+        platform_move_joints(&home.p, q->base_angle, q->platform_angle, q->base_radial,
+                             q->base_height, q->platform_radial, q->platform_height);
+        int bad = platform_legs(&home.p, neutral, legs);
+        if (bad) home.home_bad = bad;
     }
     valid = true;
     return &home;
@@ -380,30 +411,38 @@ void platform_gradients(const Platform *p, const Rotation *rot, const Leg legs[N
     platform_state_gradients(p, state, twist, grad);
 }
 
+/* One row of d length/d pose - c d psi/d pose (c == 0: the twist terms are not used) */
+INLINE void jacobian_row(const Platform *p, const Rotation *rot, const LegState *g, int i,
+                         double c, double row[6]) {
+    double mz[3], n[3];
+    cross(g->Rb, g->Z, mz);
+    if (c != 0) {
+        double a[3], ma[3];
+        twist_gradient(p->gimbal_base[i], g, a, ma);
+#pragma GCC unroll 3
+        for (int k = 0; k < 3; k++) {
+            row[k] = g->Z[k] - c * a[k];
+            n[k] = mz[k] - c * ma[k];
+        }
+    } else {
+#pragma GCC unroll 3
+        for (int k = 0; k < 3; k++) {
+            row[k] = g->Z[k];
+            n[k] = mz[k];
+        }
+    }
+#pragma GCC unroll 3
+    for (int k = 0; k < 3; k++) row[3 + k] = dot(rot->axis[k], n);
+}
+
 void platform_jacobian_at(const Platform *p, const Rotation *rot, const LegState legs[N_LEGS],
                           double c, double J[N_LEGS][6]) {
-    for (int i = 0; i < N_LEGS; i++) {
-        const LegState *g = &legs[i];
-        double mz[3], n[3];
-        cross(g->Rb, g->Z, mz);
-        if (c != 0) {
-            double a[3], ma[3];
-            twist_gradient(p->gimbal_base[i], g, a, ma);
-#pragma GCC unroll 3
-            for (int k = 0; k < 3; k++) {
-                J[i][k] = g->Z[k] - c * a[k];
-                n[k] = mz[k] - c * ma[k];
-            }
-        } else {
-#pragma GCC unroll 3
-            for (int k = 0; k < 3; k++) {
-                J[i][k] = g->Z[k];
-                n[k] = mz[k];
-            }
-        }
-#pragma GCC unroll 3
-        for (int k = 0; k < 3; k++) J[i][3 + k] = dot(rot->axis[k], n);
-    }
+    for (int i = 0; i < N_LEGS; i++) jacobian_row(p, rot, &legs[i], i, c, J[i]);
+}
+
+void platform_jacobian_legs(const Platform *p, const Rotation *rot, const LegState legs[N_LEGS],
+                            const double c[N_LEGS], double J[N_LEGS][6]) {
+    for (int i = 0; i < N_LEGS; i++) jacobian_row(p, rot, &legs[i], i, c[i], J[i]);
 }
 
 void platform_jacobian_rows(const Rotation *rot, const LegGradient grad[N_LEGS], double c,

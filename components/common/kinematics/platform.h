@@ -50,6 +50,15 @@ void platform_setup(Platform *p, double base_radius, double platform_radius,
                     double height, const double gimbal_base[N_LEGS][3],
                     const double gimbal_platform[N_LEGS][3]);
 
+/* Move the joints of a set-up Platform off their nominal places: base joint i by
+ * base_radial[i] outward along its radius (angle base_angle[i]) and base_height[i] up
+ * (base z), platform joint i the same in the platform frame (m). A zero error leaves the
+ * joint's bits as platform_setup made them; the gimbal axes are not changed. */
+void platform_move_joints(Platform *p, const double base_angle[N_LEGS],
+                          const double platform_angle[N_LEGS], const double base_radial[N_LEGS],
+                          const double base_height[N_LEGS], const double platform_radial[N_LEGS],
+                          const double platform_height[N_LEGS]);
+
 /* R = Rz(yaw) Ry(pitch) Rx(roll) and its partial derivative with respect to angle k
  * (0 roll, 1 pitch, 2 yaw). */
 void rotation_matrix(const double angles[3], double R[3][3]);
@@ -84,18 +93,22 @@ typedef struct {
     double base_angle[N_LEGS], platform_angle[N_LEGS];      /* rad */
     double gimbal_base_x[N_LEGS], gimbal_base_y[N_LEGS], gimbal_base_z[N_LEGS];
     double gimbal_platform_x[N_LEGS], gimbal_platform_y[N_LEGS], gimbal_platform_z[N_LEGS];
+    double base_radial[N_LEGS], base_height[N_LEGS];          /* joint errors, m */
+    double platform_radial[N_LEGS], platform_height[N_LEGS];  /* (platform_move_joints) */
 } PlatformParameters;
 
 /* A Platform with its legs at the neutral pose. */
 typedef struct {
     Platform p;
-    double home_length[N_LEGS];  /* |L_i| at the neutral pose, m */
-    double home_psi[N_LEGS];     /* psi_i at the neutral pose, rad */
+    double home_length[N_LEGS];  /* |L_i| at the neutral pose, m, of the nominal joints */
+    double home_psi[N_LEGS];     /* psi_i at the neutral pose, rad, of the nominal joints */
     int home_bad;                /* platform_legs' code at the neutral pose (0: regular) */
 } PlatformHome;
 
 /* The PlatformHome of the parameters at `raw` (the bytes of a PlatformParameters;
- * platform_setup + platform_legs at the neutral pose), from a one-entry cache per thread
+ * platform_setup, platform_legs at the neutral pose for the home lengths and twists, then
+ * platform_move_joints: p holds the joints with their errors, the home values are those
+ * of the nominal joints, to which the legs are homed), from a one-entry cache per thread
  * keyed by their exact bits: the trigonometry of the geometry runs once, not at every
  * step. The pointer is valid until the thread's next call. */
 const PlatformHome *platform_home(const void *raw);
@@ -149,6 +162,11 @@ int platform_legs_at(const Platform *p, const double pose[6], const Rotation *ro
                      bool twist);
 void platform_gradients(const Platform *p, const Rotation *rot, const Leg legs[N_LEGS],
                         bool twist, LegGradient grad[N_LEGS]);
+
+/* platform_jacobian_at with a coupling c[i] per leg (c[i] == c for every leg: the same
+ * bits as platform_jacobian_at with c); legs with c[i] != 0 must hold the twist terms. */
+void platform_jacobian_legs(const Platform *p, const Rotation *rot, const LegState legs[N_LEGS],
+                            const double c[N_LEGS], double J[N_LEGS][6]);
 
 /* Rows of d length/d pose - c d psi/d pose (pose = x y z roll pitch yaw), one pass per
  * leg, the same bits as platform_gradients then platform_jacobian_rows; with c == 0 the
