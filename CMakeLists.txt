@@ -17,6 +17,7 @@ if(NOT EXISTS "${FMI_HEADERS}/fmi3Functions.h")
 endif()
 
 set(COMMON ${CMAKE_SOURCE_DIR}/components/common)
+set(FMU_OPT_FLAGS -O3 -fno-math-errno)
 
 foreach(name IN LISTS COMPONENTS)
     # MODEL_SOURCES (model.c and the [model] sources of variables.toml) and MODEL_INCLUDE_DIRS
@@ -33,7 +34,10 @@ foreach(name IN LISTS COMPONENTS)
             ${COMMON}/fmi/fmi${version}_api.c)
         target_include_directories(${target} PRIVATE ${GEN_DIR}/${name} ${COMMON}/fmi ${MODEL_INCLUDE_DIRS}
                                    ${FMI_HEADERS})
-        target_compile_options(${target} PRIVATE -Wall -Wextra -Werror -O2)
+        # -O3 -fno-math-errno: portable (no -march) and IEEE semantics kept (no -ffast-math);
+        # -fno-math-errno only drops errno setting, so sqrt and friends inline. Checked
+        # bit-identical with -O2 on every component's outputs (issue 12).
+        target_compile_options(${target} PRIVATE -Wall -Wextra -Werror ${FMU_OPT_FLAGS})
         # every symbol resolved at link time: a source missing from MODEL_SOURCES fails here
         target_link_options(${target} PRIVATE "LINKER:--no-undefined")
         target_link_libraries(${target} PRIVATE m)
@@ -48,7 +52,7 @@ endforeach()
 
 # The platform kinematics as a plain shared library, for the Jacobian tests (ctypes)
 add_library(platform SHARED ${COMMON}/kinematics/platform.c)
-target_compile_options(platform PRIVATE -Wall -Wextra -Werror -O2)
+target_compile_options(platform PRIVATE -Wall -Wextra -Werror ${FMU_OPT_FLAGS})
 target_link_libraries(platform PRIVATE m)
 set_target_properties(platform PROPERTIES C_STANDARD 99)
 

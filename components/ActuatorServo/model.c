@@ -265,52 +265,65 @@ static int advance(const ModelInstance *comp, int i, double c, double dt, double
     return play(*q, b, y);
 }
 
-/* ---- the common path: a position servo with no effect that kinks its right-hand side ---- */
+/* ---- the common path: no effect that kinks the right-hand side, in either mode ---------- */
 
 /* The constants of the servo law, gathered once per communication step as the same products
- * servo_law, servo_limit and saturation_of form, so the results are bit-identical. */
+ * servo_law, servo_limit and saturation_of form, so the results are bit-identical. In force
+ * mode the velocity reference has no saturation (saturation_of is 0 there). */
 typedef struct {
     double wn2;   /* wn wn */
     double kv;    /* 2 zeta wn */
     double limit; /* 2 zeta wn vmax */
-    bool limited; /* vmax > 0 */
+    bool limited; /* servo mode and vmax > 0 */
+    bool force;   /* servo.mode = 1 */
+    double drive_gain, viscous; /* drive.gain, axis.viscous (force mode) */
     double smin, smax;
 } ServoConstants;
 
 static ServoConstants servo_constants(const ModelInstance *comp) {
+    const bool force = M(mode) == MODE_FORCE;
     const ServoConstants s = {M(wn) * M(wn), 2 * M(zeta) * M(wn), servo_limit(comp),
-                              M(velocity_limit) > 0, M(stroke_min), M(stroke_max)};
+                              !force && M(velocity_limit) > 0, force, M(drive_gain),
+                              M(viscous), M(stroke_min), M(stroke_max)};
     return s;
 }
 
-/* saturation_of in servo mode. */
+/* saturation_of (0 in force mode). */
 static int plain_saturation(const ServoConstants *s, double r, double q) {
     if (!s->limited) return 0;
     const double e = s->wn2 * (r - q);
     return e > s->limit ? 1 : e < -s->limit ? -1 : 0;
 }
 
-/* acceleration_in in servo mode without a kink at rest (dFv = viscous[i].delta_positive,
- * F0 = side_force: offset[i].force - disturbance[i].force). */
-static double plain_acceleration(const ServoConstants *s, int saturation, double dFv, double F0,
-                                 double mass, double c, double q, double v) {
-    const double drive = saturation ? saturation * s->limit : s->wn2 * (c - q);
-    const double a0 = drive - s->kv * v;
+/* acceleration_in without a kink at rest (dFv = viscous[i].delta_positive, F0 = side_force:
+ * offset[i].force - disturbance[i].force), the same operations in the same order. */
+static inline __attribute__((always_inline)) double
+plain_acceleration(const ServoConstants *s, bool force, int saturation, double dFv, double F0,
+                   double mass, double c, double q, double v) {
+    double a0;
+    if (force) {
+        a0 = (s->drive_gain * c - s->viscous * v) / mass;
+    } else {
+        const double drive = saturation ? saturation * s->limit : s->wn2 * (c - q);
+        a0 = drive - s->kv * v;
+    }
     /* without the effects dFv v + F0 is a zero (or NaN), which the division leaves as it is */
     return dFv == 0 && F0 == 0 ? a0 - (dFv * v + F0) : a0 - (dFv * v + F0) / mass;
 }
 
-/* One solver step of actuator i in servo mode when it tracks no reversals (no friction, no
+/* One solver step of actuator i (either mode) when it tracks no reversals (no friction, no
  * viscous asymmetry, no backlash) and the step starts and ends inside the stroke on one side
- * of the saturation: advance's first pass without the checks that cannot fire there. False,
- * with q and v untouched, when the step starts or ends elsewhere: advance then takes it. */
-static bool advance_plain(const ModelInstance *comp, const ServoConstants *s, int i, double c,
-                          double dt, double *q, double *v) {
+ * of the saturation: advance's first pass without the checks that cannot fire there (inside
+ * the stroke no end stop holds the axis). False, with q and v untouched, when the step
+ * starts or ends elsewhere: advance then takes it. */
+static inline __attribute__((always_inline)) bool
+advance_plain_in(const ModelInstance *comp, const ServoConstants *s, bool force, int i, double c,
+                 double dt, double *q, double *v) {
     const double q0 = *q, v0 = *v;
     if (!(q0 < s->smax && q0 > s->smin)) return false;
     const double dFv = M(viscous_pos[i]), F0 = side_force(comp, i), mass = M(mass);
     const int sat = plain_saturation(s, c, q0);
-#define ACC(qq, vv) plain_acceleration(s, sat, dFv, F0, mass, c, qq, vv)
+#define ACC(qq, vv) plain_acceleration(s, force, sat, dFv, F0, mass, c, qq, vv)
     const double k1q = v0, k1v = ACC(q0, v0);
     const double k2q = v0 + 0.5 * dt * k1v;
     const double k2v = ACC(q0 + 0.5 * dt * k1q, k2q);
@@ -325,6 +338,13 @@ static bool advance_plain(const ModelInstance *comp, const ServoConstants *s, in
     *q = clip(q1, s->smin, s->smax);
     *v = v1;
     return true;
+}
+
+/* advance_plain_in compiled once per mode, so the servo's step carries no test of the mode. */
+static bool advance_plain(const ModelInstance *comp, const ServoConstants *s, int i, double c,
+                          double dt, double *q, double *v) {
+    return s->force ? advance_plain_in(comp, s, true, i, c, dt, q, v)
+                    : advance_plain_in(comp, s, false, i, c, dt, q, v);
 }
 
 /* The outputs of actuator i from its state, with the command c that acts at this instant. */
@@ -548,7 +568,7 @@ Status model_do_step(ModelInstance *comp, double t, double h) {
         int contact = 0;
         if (M(delay[i]) == 0) {
             /* no delay: the command just pushed acts over the whole step */
-            const bool plain = M(mode) == MODE_SERVO && !tracks_reversals(comp, i);
+            const bool plain = !tracks_reversals(comp, i);
             c = feed_forward(comp, i, effective_command(comp, i, active_command(comp, i)));
             for (long k = 0; k < n; k++) {
                 if (plain && advance_plain(comp, &constants, i, c, dt, &q, &v)) {

@@ -7,7 +7,9 @@ being fitted: a calibration vector (relative changes of the library's calibrated
 parameters) and the magnitudes of the effects in the model; a :class:`Slot` is one fitted
 number of it. :meth:`Engine.run_many` runs the models not in the cache, side by side on a
 process pool when there is one (sensitivity columns, screening runs); a run that fails is
-scored as failed (None), never raised. The steps of the method live beside it:
+scored as failed (None), never raised. A single run can take models a later call will
+probably ask for along (``ahead``: a fit's Jacobian columns beside its trial point), kept aside
+and counted only when asked for, so that results, counts and cache are those of one run at a time. The steps of the method live beside it:
 :mod:`~stewartsim.diagnosis.screening`, :mod:`~stewartsim.diagnosis.fitting`,
 :mod:`~stewartsim.diagnosis.acceptance`, tied together by
 :func:`stewartsim.diagnosis.diagnose.diagnose`.
@@ -17,7 +19,11 @@ SI inside; residuals are weighted (divided by each signal's noise floor).
 
 from __future__ import annotations
 
+import os
+import pickle
 import sys
+import tempfile
+import weakref
 from collections import OrderedDict
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
@@ -145,9 +151,34 @@ def _pool_init(simulator) -> None:
     _WORKER_SIMULATOR = simulator
 
 
+def _pool_init_file(path: str) -> None:
+    with open(path, "rb") as f:
+        _pool_init(pickle.load(f))
+
+
+def _remove(path: str) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+
+
 def _pool_run(args) -> tuple[dict | None, str | None]:
     overrides, stop, signals = args
     return _simulate_checked(_WORKER_SIMULATOR, overrides, stop, signals)
+
+
+def _pool_ready() -> bool:
+    return _WORKER_SIMULATOR is not None
+
+
+def _warm_pool(pool, workers: int) -> None:
+    """Start the `workers` processes of `pool` (one task each; their failures are the real runs' to report)."""
+    try:
+        for f in [pool.submit(_pool_ready) for _ in range(workers)]:
+            f.result()
+    except Exception:       # a broken or shut-down pool: the runs that use it raise
+        pass
 
 
 class Engine:
@@ -231,6 +262,7 @@ class Engine:
         self.start_moves: dict[str, dict] = {}
         self.sparse_support: list[tuple[str, float]] = []   # the last sparse screening's picks (selection.select)
         self.cache: OrderedDict = OrderedDict()
+        self.ahead: OrderedDict = OrderedDict()   # runs made ahead of being asked for, not counted yet (run_many)
         self.n_sims = 0
         self.n_failed = 0
         self.fail_level = 10.0
@@ -239,6 +271,9 @@ class Engine:
                         dynamic_ncols=True, leave=False)
         self.phase, self.phase_runs = "nominal", {}
         self.pool = None
+        self._warm = None
+        self._remove_init = None
+        self.workers = max(int(workers), 1)
         if workers > 1:
             import multiprocessing
 
@@ -246,8 +281,20 @@ class Engine:
                 raise RunFailed(_NO_MAIN_GUARD)
             from concurrent.futures import ProcessPoolExecutor
 
+            # the simulator goes to the workers through a file: a spawn blocks its caller until the
+            # child has read its arguments, and a child reads them only after its imports (seconds)
+            fd, path = tempfile.mkstemp(prefix="stewartsim-diagnose-", suffix=".pickle")
+            with os.fdopen(fd, "wb") as f:
+                pickle.dump(simulator, f, protocol=pickle.HIGHEST_PROTOCOL)
+            self._remove_init = weakref.finalize(self, _remove, path)
             self.pool = ProcessPoolExecutor(max_workers=int(workers), mp_context=multiprocessing.get_context("spawn"),
-                                            initializer=_pool_init, initargs=(simulator,))
+                                            initializer=_pool_init_file, initargs=(path,))
+            # start the workers now, beside the first runs
+            import threading
+
+            self._warm = threading.Thread(target=_warm_pool, args=(self.pool, int(workers)), daemon=True,
+                                          name="diagnose-pool-start")
+            self._warm.start()
 
     def set_phase(self, phase: str) -> None:
         """Name what the following runs are for (counted per phase, shown on the progress bar)."""
@@ -257,9 +304,14 @@ class Engine:
     def close(self) -> None:
         """Stop the progress bar and the worker pool."""
         self.bar.close()
+        if self._warm is not None:
+            self._warm.join()
+            self._warm = None
         if self.pool is not None:
             self.pool.shutdown(cancel_futures=True)
             self.pool = None
+        if self._remove_init is not None:
+            self._remove_init()
 
     # -- runs ------------------------------------------------------------------
     def overrides(self, model: Model) -> dict[str, float]:
@@ -293,8 +345,16 @@ class Engine:
         """Outputs of `model` (train part only with ``stop``), None when the run failed; cached."""
         return self.run_many([model], stop)[0]
 
-    def run_many(self, models: Sequence[Model], stop: int | None = None) -> list[dict | None]:
-        """Outputs of several models; the ones not in the cache run on the worker pool if there is one."""
+    def run_many(self, models: Sequence[Model], stop: int | None = None, *,
+                 ahead: Sequence = ()) -> list[dict | None]:
+        """Outputs of several models; the ones not in the cache run on the worker pool if there is one.
+
+        `ahead`: models (with the same `stop`, or ``(model, stop)``) a later call will probably ask for, run in
+        the same batch when there is a pool (so a single run does not leave a worker idle).
+        Their outputs are kept aside and not counted: a later call that asks for one takes
+        it as if it ran then (counted, cached, a failure noted, in the same order), so the
+        counts, the cache and every result are the same as without `ahead`.
+        """
         keys = [self._key(m, stop) for m in models]
         todo: dict = {}
         got: dict = {}  # this call's outputs (a batch larger than the cache must not lose its own)
@@ -304,19 +364,32 @@ class Engine:
                 got[key] = self.cache[key]
             elif key not in todo:
                 todo[key] = (ov, st)
-        if todo:
-            if self.pool is not None and len(todo) > 1:
-                try:
-                    results = list(self.pool.map(_pool_run, [(ov, st, self.signals) for ov, st in todo.values()]))
-                except BrokenProcessPool as exc:
-                    self.close()
-                    raise RunFailed(f"the worker pool broke ({exc}). {_NO_MAIN_GUARD}") from None
-            else:
-                results = [_simulate_checked(self.sim, ov, st, self.signals) for ov, st in todo.values()]
-            for key, (out, err) in zip(todo, results):
-                self._store(key, out, err)
-                got[key] = out
+        need = {k: v for k, v in todo.items() if k not in self.ahead}
+        extra: dict = {}
+        if self.pool is not None and need and ahead:
+            for key, ov, st in (self._key(*(a if isinstance(a, tuple) else (a, stop))) for a in ahead):
+                if key not in self.cache and key not in todo and key not in self.ahead:
+                    extra[key] = (ov, st)
+        results = dict(zip(list(need) + list(extra), self._simulate_all(list(need.values()) + list(extra.values()))))
+        for key in extra:
+            self.ahead[key] = results[key]
+        while len(self.ahead) > CACHE_SIZE:
+            self.ahead.popitem(last=False)
+        for key in todo:
+            out, err = results[key] if key in need else self.ahead.pop(key)
+            self._store(key, out, err)
+            got[key] = out
         return [got[key] for key, _, _ in keys]
+
+    def _simulate_all(self, jobs: list) -> list[tuple[dict | None, str | None]]:
+        """``(outputs or None, error or None)`` of each ``(overrides, stop)``; on the pool for more than one."""
+        if self.pool is not None and len(jobs) > 1:
+            try:
+                return list(self.pool.map(_pool_run, [(ov, st, self.signals) for ov, st in jobs]))
+            except BrokenProcessPool as exc:
+                self.close()
+                raise RunFailed(f"the worker pool broke ({exc}). {_NO_MAIN_GUARD}") from None
+        return [_simulate_checked(self.sim, ov, st, self.signals) for ov, st in jobs]
 
     def residuals(self, out: dict) -> dict[str, np.ndarray]:
         """Weighted residual ``(y - yhat) / w`` per signal over the length of `out`."""

@@ -39,7 +39,8 @@ def lsq(eng: Engine, model0: Model, slots: list[Slot], max_nfev: int | None = No
     """Fit the continuous `slots` of `model0` by least squares on the weighted train residual.
 
     Forward-difference Jacobian (backward at an upper bound) whose columns run as one
-    batch; a failed run scores ``eng.fail_level`` on every row.
+    batch, made ahead beside each trial point (with the trial point's full record when a
+    worker would be idle); a failed run scores ``eng.fail_level`` on every row.
 
     Returns
     -------
@@ -67,12 +68,8 @@ def lsq(eng: Engine, model0: Model, slots: list[Slot], max_nfev: int | None = No
     def vec(out) -> np.ndarray:
         return np.full(n_rows, eng.fail_level) if out is None else eng.train_vec(out)
 
-    def fun(z):
-        return vec(eng.run(model_at(z), stop=eng.ntr))
-
-    def jac(z):
-        # forward differences (backward at an upper bound), the columns run as one batch
-        f0 = fun(z)
+    def columns(z) -> tuple[np.ndarray, list[Model]]:
+        # forward differences (backward at an upper bound)
         steps = eng.cfg.diff_step * np.maximum(1.0, np.abs(z))
         steps = np.where(z + steps > hi, -steps, steps)
         models = []
@@ -80,6 +77,19 @@ def lsq(eng: Engine, model0: Model, slots: list[Slot], max_nfev: int | None = No
             zk = np.array(z, dtype=float)
             zk[k] += h
             models.append(model_at(zk))
+        return steps, models
+
+    def fun(z):
+        # the Jacobian's columns at z run beside it (jac(z) follows when the step is taken), and
+        # the full record at z when a worker would be idle (the fit ends with it at the optimum)
+        ahead = columns(z)[1]
+        if (len(ahead) + 1) % eng.workers:
+            ahead.append((model_at(z), None))
+        return vec(eng.run_many([model_at(z)], stop=eng.ntr, ahead=ahead)[0])
+
+    def jac(z):
+        f0 = fun(z)
+        steps, models = columns(z)
         outs = eng.run_many(models, stop=eng.ntr)
         return np.column_stack([(vec(o) - f0) / h for o, h in zip(outs, steps)])
 
@@ -107,23 +117,28 @@ def fit(eng: Engine, model0: Model, slots: list[Slot]) -> Evaluation | None:
 
     def cost(m: Model) -> float:
         out = eng.run(m, stop=eng.ntr)
-        return float(np.mean(eng.train_vec(out) ** 2)) if out is not None else math.inf
+        return _cost(eng, out)
 
     def walk(m: Model, s: Slot) -> Model:
         costs: dict[float, float] = {}
 
-        def at(g: int) -> float:
-            v = float(np.clip(g * s.resolution, s.lo, s.hi))
-            if v not in costs:
+        def at(*gs: int) -> list[float]:
+            # the grid values of gs, their costs run as one batch (in order, as one by one)
+            vs = [float(np.clip(g * s.resolution, s.lo, s.hi)) for g in gs]
+            new = list(dict.fromkeys(v for v in vs if v not in costs))
+            models = []
+            for v in new:
                 mm = m.copy()
                 mm.set(s, v)
-                costs[v] = cost(mm)
-            return v
+                models.append(mm)
+            for v, out in zip(new, eng.run_many(models, stop=eng.ntr)):
+                costs[v] = _cost(eng, out)
+            return vs
 
-        best = at(int(round(m.get(s) / s.resolution)))
+        best = at(int(round(m.get(s) / s.resolution)))[0]
         for _ in range(50):
             g = int(round(best / s.resolution))
-            nxt = min((at(g - 1), at(g + 1)), key=lambda v: costs[v])
+            nxt = min(at(g - 1, g + 1), key=lambda v: costs[v])
             if costs[nxt] < costs[best]:
                 best = nxt
             else:
@@ -151,6 +166,11 @@ def fit(eng: Engine, model0: Model, slots: list[Slot]) -> Evaluation | None:
     if ev is not None:
         ev.fit_info = {"info": info, "cont": cont, "disc": disc, "profile": profile}
     return ev
+
+
+def _cost(eng: Engine, out: dict | None) -> float:
+    """The weighted train mean squared error of a run's outputs; inf for a failed run."""
+    return float(np.mean(eng.train_vec(out) ** 2)) if out is not None else math.inf
 
 
 def _is_optimum(eng: Engine, model: Model, disc: list[Slot]) -> bool:
@@ -209,16 +229,21 @@ def scan(eng: Engine, model: Model, e: Effect) -> Model:
     if d0 == 0:
         return model
 
-    def cost(v):
+    def at(v):
         mm = model.copy()
         mm.effects[e.name] = np.array([v])
-        out = eng.run(mm, stop=eng.ntr)
+        return mm
+
+    ladder = [float(np.clip(e.off + f * d0, *e.bounds)) for f in (2.0, 4.0, 8.0, 16.0)]
+
+    def cost(v, after=None):
+        # the next value of the ladder runs beside it (the scan goes on while the cost falls)
+        out = eng.run_many([at(v)], stop=eng.ntr, ahead=[at(after)] if after is not None else ())[0]
         return math.inf if out is None else float(np.mean(eng.train_vec(out) ** 2))
 
-    best, cbest = m0, cost(m0)
-    for f in (2.0, 4.0, 8.0, 16.0):
-        v = float(np.clip(e.off + f * d0, *e.bounds))
-        c = cost(v)
+    best, cbest = m0, cost(m0, ladder[0])
+    for k, v in enumerate(ladder):
+        c = cost(v, ladder[k + 1] if k + 1 < len(ladder) else None)
         if not c < cbest:
             break
         best, cbest = v, c

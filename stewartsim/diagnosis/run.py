@@ -251,6 +251,7 @@ def run_diagnosis(system: str | Path, data: str | Path, map_file: str | Path | N
         sim, library = paths.simulator, paths.library(library)
     metadata = dict(getattr(sim, "metadata", {}) or {})
     workers = workers or getattr(sim, "default_workers", 1)
+    _import_figures_behind()
     units = {b.variable: b.si_unit for b in smap.outputs}
     diag = diagnose(sim, ctx.measured, library, time=ctx.time,
                     inputs={**{_short(k): v for k, v in ctx.inputs.items()},
@@ -277,6 +278,30 @@ def run_diagnosis(system: str | Path, data: str | Path, map_file: str | Path | N
     write_report(diag, outdir, command=command, units=units, data=repo_relative(data),
                  map_file=repo_relative(mpath), backend=backend, extension=extension)
     return diag
+
+
+def _import_figures_behind() -> None:
+    """Import the report's figure modules (matplotlib) and scikit-learn (seconds) on a thread while the diagnosis runs.
+
+    The diagnosis mostly waits for simulations (in C or in the worker processes), so the
+    imports cost no wall time there; the report finds them done (an import in progress is
+    waited for by the import system's module locks).
+    """
+    import sys
+    import threading
+
+    if "matplotlib.figure" in sys.modules:
+        return
+
+    def imports():
+        try:
+            import matplotlib.backends.backend_agg  # noqa: F401
+            import matplotlib.figure  # noqa: F401
+            import sklearn.linear_model  # noqa: F401  (the data-driven terms)
+        except Exception:       # the report's own import says what is wrong
+            pass
+
+    threading.Thread(target=imports, daemon=True, name="report-imports").start()
 
 
 def write_fitted(diag: Diagnosis, path: str | Path) -> Path:

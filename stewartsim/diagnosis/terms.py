@@ -211,7 +211,7 @@ def measurement_basis(x: np.ndarray, dt: float, cfg: TermsConfig) -> tuple[list[
     return names, np.column_stack(cols), meta
 
 
-def sparse_fit(X: np.ndarray, y: np.ndarray, fit, select, max_basis: int, block: int = 10):
+def sparse_fit(X: np.ndarray, y: np.ndarray, fit, select, max_basis: int, block: int = 10, cache: dict | None = None):
     """Orthogonal matching pursuit on the `fit` rows; the support size chosen on the `select` rows.
 
     The columns are scaled to unit norm on the fit rows. Along the OMP path, the support
@@ -223,25 +223,36 @@ def sparse_fit(X: np.ndarray, y: np.ndarray, fit, select, max_basis: int, block:
     (support, coef, sse_select) : (ndarray of int, ndarray, float)
         Column indices, their least-squares coefficients on the fit rows (in the columns'
         own scale) and the select-part squared error; an empty support when none helps.
+
+    `cache`: a dict kept with `X`, `fit` and `select` (the same ones on every call with it):
+    the fit and select rows and the scaled columns are taken from it (the same numbers).
     """
     from sklearn.linear_model import orthogonal_mp
 
-    Xf, yf = X[fit], y[fit]
-    norms = np.linalg.norm(Xf, axis=0)
-    ok = norms > 1e-12 * max(float(norms.max(initial=0.0)), 1e-300)
-    idx = np.flatnonzero(ok)
+    if cache is None or "Xf" not in cache:
+        Xf = X[fit]
+        norms = np.linalg.norm(Xf, axis=0)
+        idx = np.flatnonzero(norms > 1e-12 * max(float(norms.max(initial=0.0)), 1e-300))
+        prep = {"Xf": Xf, "idx": idx, "Xn": Xf[:, idx] / norms[idx] if idx.size else None, "Xs": X[select]}
+        if cache is not None:
+            cache.update(prep)
+    else:
+        prep = cache
+    Xf, idx, Xs = prep["Xf"], prep["idx"], prep["Xs"]
+    yf = y[fit]
     base = float(np.sum(y[select] ** 2))
     if idx.size == 0:
         return np.zeros(0, int), np.zeros(0), base
     k = int(min(max_basis, idx.size, Xf.shape[0] - 1))
-    path = orthogonal_mp(Xf[:, idx] / norms[idx], yf, n_nonzero_coefs=k, return_path=True)
+    path = orthogonal_mp(prep["Xn"], yf, n_nonzero_coefs=k, return_path=True)
     path = path.reshape(idx.size, -1)
     errs, supports = [base], [np.zeros(0, int)]
+    ys = y[select]
     for j in range(path.shape[1]):
         nz = np.flatnonzero(path[:, j])
         sup = idx[nz]
         coef = np.linalg.lstsq(Xf[:, sup], yf, rcond=None)[0]
-        errs.append(float(np.sum((y[select] - X[select][:, sup] @ coef) ** 2)))
+        errs.append(float(np.sum((ys - Xs[:, sup] @ coef) ** 2)))
         supports.append(sup)
     nb = max(np.size(y[select]) / block, 2.0)
     bic = [nb * math.log(max(e, 1e-300)) + i * math.log(nb) for i, e in enumerate(errs)]
@@ -264,6 +275,7 @@ class _Candidate:
     columns: dict          # signal -> (n, m) columns, SI, unweighted
     meta: list
     words: dict = field(default_factory=dict)
+    stacked: dict = field(default_factory=dict)   # its columns stacked and cut, kept between rounds (_fit_candidate)
 
 
 def _rows(eng, k: int, a: int, b: int) -> np.ndarray:
@@ -280,13 +292,21 @@ def _stack(eng, cand: _Candidate, R: Mapping[str, np.ndarray], cols=None):
     return X, y, fit, sel
 
 
-def _measurement_candidate(eng, ev, s: str, cfg: TermsConfig) -> _Candidate:
-    """Basis of the signal's own value when it is a position (m or rad), else of the library's position."""
+def _measurement_candidate(eng, ev, s: str, cfg: TermsConfig, bases: dict | None = None) -> _Candidate:
+    """Basis of the signal's own value when it is a position (m or rad), else of the library's position.
+
+    `bases`: the bases already made, by the variable they are of (two signals of one position
+    share its basis; the columns are only read).
+    """
     of = s
     if eng.units.get(s, "") not in ("m", "rad") and eng.position_var:
         of = eng.position_var
     x = ev.outputs[of]
-    names, X, meta = measurement_basis(x, eng.dt, cfg)
+    bases = {} if bases is None else bases
+    if of not in bases:
+        bases[of] = measurement_basis(x, eng.dt, cfg)
+    names, X, meta = bases[of]
+    names, meta = list(names), list(meta)
     return _Candidate(f"measurement {s}", "measurement", s, (s,), names, {s: X}, meta,
                       {"x": x, "of": of, "unit_of": eng.units.get(of, "m" if of != s else "")})
 
@@ -386,6 +406,36 @@ def _actuator_basis(eng, ev, target: str, pitches) -> dict:
     return phi
 
 
+def _probe(sim, target: str, values: np.ndarray):
+    """A copy of simulator `sim` driven at the additive input `target` by `values` as well."""
+    return type(sim)(sim.system_path, {**sim.inputs, target: values}, sim.outputs, time=sim.time,
+                     parameters=sim.fixed, algorithm=sim.algorithm, fmi_version=sim.fmi_version)
+
+
+def _response(probe, target: str, values: np.ndarray, over: dict) -> tuple[dict | None, str | None]:
+    """(outputs, None) of `probe` run with `values` at `target`, or (None, why) when the run failed."""
+    from stewartsim.diagnosis.simulator import SimulationFailed
+
+    probe.inputs[target] = values
+    try:
+        return probe.simulate(over), None
+    except SimulationFailed as exc:
+        return None, str(exc)
+
+
+_WORKER_PROBES: dict = {}
+
+
+def _pool_response(args) -> tuple[dict | None, str | None]:
+    """:func:`_response` in a worker of the engine's pool, on probes of its simulator kept per target."""
+    from stewartsim.diagnosis import engine
+
+    target, values, over = args
+    if target not in _WORKER_PROBES:
+        _WORKER_PROBES[target] = _probe(engine._WORKER_SIMULATOR, target, np.zeros_like(values))
+    return _response(_WORKER_PROBES[target], target, values, over)
+
+
 def _actuator_candidates(eng, ev, cfg: TermsConfig, pitches) -> tuple[list[_Candidate], list[str]]:
     """Additive force/drive terms: the closed loop's response to each basis signal through an additive input.
 
@@ -393,7 +443,6 @@ def _actuator_candidates(eng, ev, cfg: TermsConfig, pitches) -> tuple[list[_Cand
     small multiple of the basis signal, the difference of the outputs divided by it).
     """
     from stewartsim.errors import InputError
-    from stewartsim.diagnosis.simulator import SimulationFailed
 
     sim = eng.sim
     legs = {_leg_of(s) for s in eng.signals}
@@ -407,21 +456,28 @@ def _actuator_candidates(eng, ev, cfg: TermsConfig, pitches) -> tuple[list[_Cand
                     f"needed, max_response_runs = {cfg.max_response_runs}"]
     eng.set_phase("terms: actuator responses")
     over, cands, notes, runs = eng.overrides(ev.model), [], [], [0]
-    for t, phi in bases.items():
+    eps = 1e-3
+    probes, failed = {}, {}
+    for t in bases:
         try:
-            probe = type(sim)(sim.system_path, {**sim.inputs, t: np.zeros(eng.n)}, sim.outputs, time=sim.time,
-                              parameters=sim.fixed, algorithm=sim.algorithm, fmi_version=sim.fmi_version)
+            probes[t] = _probe(sim, t, np.zeros(eng.n))
         except (InputError, TypeError, AttributeError) as exc:
-            notes.append(f"no actuator term at {t}: {exc}")
+            failed[t] = f"no actuator term at {t}: {exc}"
+    jobs = [(t, name, eps * f) for t, phi in bases.items() if t in probes for name, f in phi.items()]
+    if eng.pool is not None and len(jobs) > 1:     # side by side, each worker with probes of its own
+        results = list(eng.pool.map(_pool_response, [(t, u, over) for t, _, u in jobs]))
+    else:
+        results = [_response(probes[t], t, u, over) for t, _, u in jobs]
+    done = dict(zip([(t, name) for t, name, _ in jobs], results))
+    for t, phi in bases.items():
+        if t in failed:
+            notes.append(failed[t])
             continue
         resp = {}
-        for name, f in phi.items():
-            eps = 1e-3
-            probe.inputs[t] = eps * f
-            try:
-                out = probe.simulate(over)
-            except SimulationFailed as exc:
-                notes.append(f"the response of {t} to {name} failed: {exc}")
+        for name in phi:
+            out, err = done[(t, name)]
+            if err is not None:
+                notes.append(f"the response of {t} to {name} failed: {err}")
                 continue
             runs[0] += 1
             resp[name] = {s: (out[s] - ev.outputs[s]) / eps for s in eng.signals}
@@ -482,8 +538,12 @@ def _refine(eng, cand: _Candidate, R, sup, cfg: TermsConfig):
 
 def _fit_candidate(eng, cand: _Candidate, R, cfg: TermsConfig) -> dict | None:
     """The sparse fit of one candidate on the fit part, scored on the select part; None when it helps nothing."""
-    X, y, fit, sel = _stack(eng, cand, R)
-    sup, coef, sse1 = sparse_fit(X, y, fit, sel, cfg.max_basis, cfg.bic_block)
+    if "X" not in cand.stacked:
+        X, _, fit, sel = _stack(eng, cand, R)
+        cand.stacked.update(X=X, fit=fit, sel=sel)
+    X, fit, sel = cand.stacked["X"], cand.stacked["fit"], cand.stacked["sel"]
+    y = np.concatenate([R[s] for s in cand.signals])
+    sup, coef, sse1 = sparse_fit(X, y, fit, sel, cfg.max_basis, cfg.bic_block, cache=cand.stacked)
     sse0 = float(np.sum(y[sel] ** 2))
     if sup.size == 0 or not sse1 < sse0:
         return None
@@ -529,7 +589,8 @@ def fit_terms(eng, ev, unexplained_signals, cfg: TermsConfig | None = None) -> T
         res.reason = "no test part to score a data-driven term on"
         return res
     res.ran = True
-    cands = [_measurement_candidate(eng, ev, s, cfg) for s in unexplained_signals]
+    bases: dict = {}
+    cands = [_measurement_candidate(eng, ev, s, cfg, bases) for s in unexplained_signals]
     paths, notes = _path_candidates(eng, ev, cfg)
     res.notes += notes
     cands += paths
