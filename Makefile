@@ -36,7 +36,7 @@ bench: fmus
 # 10^6 random legal and illegal FMI calls per binary (FMI 2 and 3), then every FMU built with
 # AddressSanitizer/UBSan into build/sanitize/fmus (not fmus/) and 10^5 calls per binary through
 # an instrumented harness: any sanitizer report fails (`make test` runs 10^4 per binary)
-SANITIZE = -fsanitize=address,undefined -fno-omit-frame-pointer -g
+SANITIZE = -O1 -fsanitize=address,undefined -fno-omit-frame-pointer -g
 
 fuzz: fmus
 	STEWARTSIM_FUZZ_CALLS=1000000 $(BIN)/python -m pytest -q -p no:cacheprovider tests/tools/test_fuzz.py

@@ -27,8 +27,11 @@ Call order (each step is recorded in the :class:`~stewartsim.diagnosis.result.Di
           noise) and by at least ``min_improvement``, AND lowers a BIC counted on the
           effective sample size; among those that pass, a basic effect (tier 1) goes
           before a refinement (an asymmetry), then the lower BIC wins; an earlier effect
-          that the new one makes superfluous is taken out again; when nothing passes, the
-          loop ends;
+          that the new one makes superfluous is taken out again;
+       e. when nothing passes alone and the screening was sparse, its picks are fitted
+          together in one least squares (:func:`_fit_support`); each that passes the tests
+          when added last to the others goes in (two look-alikes, one of which the tests
+          drop, are named as not told apart); when nothing passes, the loop ends;
     4. what remains is reported; a residual that is neither white nor at its noise floor
        is declared unexplained, with its signature.
     5. for an unexplained residual, data-driven terms (:mod:`~stewartsim.diagnosis.terms`):
@@ -151,6 +154,15 @@ def diagnose(simulator: Simulator, measured: Mapping[str, np.ndarray], library: 
                 break
             chosen = _fit_candidates(eng, current, _to_fit(eng, ranked, perp))
             if chosen is None:
+                joint = _fit_support(eng, current, ranked, perp)  # the sparse screening's picks, fitted together
+                if joint:
+                    for c, ev, tests in joint:
+                        c.status = "accepted (fitted jointly with the sparse screening's other picks)"
+                        ci = fitting.intervals(eng, ev)
+                        steps.append(step_result(eng, len(steps), "effect", ev, effect=library[c.effect], ci=ci,
+                                                 screening=cands, tests=tests, extension=extension))
+                        current = ev
+                    continue
                 stop = "nothing more helps: no fitted candidate passes the held-out and BIC tests"
                 break
             c, ev, tests = chosen
@@ -314,6 +326,164 @@ def _fit_candidates(eng: Engine, current: Evaluation, to_fit: list[Candidate]):
                     x.status = f"not fitted: the basic effect {chosen[0].effect} (tier {tier}) goes first"
             return chosen
     return None
+
+
+def _support(eng: Engine, ranked: list[Candidate]) -> list[Candidate]:
+    """The sparse screening's picks on the short list, in the order picked (empty without a sparse screening).
+
+    A pick that the record cannot tell from another one fitted (:func:`_to_fit`) stays out.
+    """
+    by = {c.effect: c for c in ranked}
+    return [by[n] for n, _ in eng.sparse_support
+            if n in by and not by[n].status.startswith("not fitted: indistinguishable")]
+
+
+def _fit_joint(eng: Engine, current: Evaluation, members: list[Candidate], starts: dict) -> Evaluation | None:
+    """`current` with every effect of `members` added, fitted in one least squares (with the calibrations and the effects in)."""
+    lib = eng.lib
+    eng.set_phase("fit " + " + ".join(c.effect for c in members))
+    m = current.model.copy()
+    for c in members:
+        m.effects[c.effect] = np.array(starts.get(c.effect, fitting.initial(lib[c.effect], c)), dtype=float)
+    for c in members:
+        m = fitting.scan(eng, m, lib[c.effect])
+    names = {c.effect for c in members}
+    slots = eng.cal_slots()
+    for nm in m.effects:
+        slots += eng.effect_slots(nm, fixed_discrete=nm not in names)
+    return fitting.fit(eng, m, slots)
+
+
+def _look_alikes(ev: Evaluation, names: list[str]) -> dict:
+    """How alike each pair of `names` is in the joint fit: pair -> the largest canonical correlation of their Jacobian blocks.
+
+    The two effects' columns of the fit's Jacobian, the other fitted slots projected out;
+    near 1, their estimates trade against each other.
+    """
+    fi = ev.fit_info or {}
+    J, cont = (fi.get("info") or {}).get("jac"), fi.get("cont", [])
+    out: dict = {}
+    if J is None:
+        return out
+    cols = {n: [k for k, s in enumerate(cont) if s.kind == "eff" and s.name == n] for n in names}
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            ka, kb = cols[a], cols[b]
+            if not ka or not kb:
+                continue
+            rest = [k for k in range(J.shape[1]) if k not in ka and k not in kb]
+            A, B = J[:, ka], J[:, kb]
+            if rest:
+                Q = np.linalg.qr(J[:, rest])[0]
+                A, B = A - Q @ (Q.T @ A), B - Q @ (Q.T @ B)
+            if np.any(A) and np.any(B):
+                qa, qb = np.linalg.qr(A)[0], np.linalg.qr(B)[0]
+                out[(a, b)] = float(np.linalg.svd(qa.T @ qb, compute_uv=False).max())
+    return out
+
+
+def _joint_start(eng: Engine, current: Evaluation, members: list[Candidate], perp: dict) -> dict:
+    """Start magnitudes of `members` from one regression of the residual on all their screening columns.
+
+    Each candidate's own linear estimate explains the residual alone; added up, two that
+    share part of it would count that part twice.
+    """
+    names = [c.effect for c in members if c.effect in perp]
+    if len(names) < 2:
+        return {}
+    r0 = eng.train_vec(current.outputs)
+    beta = np.linalg.lstsq(np.column_stack([perp[n] for n in names]), r0, rcond=None)[0]
+    out, k = {}, 0
+    for c in members:
+        if c.effect not in perp:
+            continue
+        e = eng.lib[c.effect]
+        b = beta[k:k + e.size]
+        k += e.size
+        start = Candidate(effect=c.effect, linear_estimate=tuple(float(e.off + x) for x in b))
+        out[c.effect] = fitting.initial(e, start)
+    return out
+
+
+def _fit_support(eng: Engine, current: Evaluation, ranked: list[Candidate], perp: dict) -> list | None:
+    """Fit the sparse screening's picks together when none passes alone; the ones each needed, or None.
+
+    The support (``eng.sparse_support``, at most ``n_fit`` picks) is fitted jointly
+    (:func:`_fit_joint`, started from one regression on all their columns); the joint model
+    must lower the held-out error beyond the noise and by ``min_improvement`` against
+    `current`. Then, weakest pick first, a member is dropped when adding it last to the others
+    (refitted without it) fails :func:`~stewartsim.diagnosis.acceptance.compare` (held out and
+    BIC, its own parameters counted). Each member left passes when added last.
+
+    Returns
+    -------
+    list of (Candidate, Evaluation, dict) or None
+        In the order picked: the model with the members up to this one (the last is the joint
+        fit) and its tests against the one before.
+    """
+    members = _support(eng, ranked)[:eng.cfg.n_fit]
+    if len(members) < 2:
+        return None
+    lib, cfg = eng.lib, eng.cfg
+    fits: dict = {(): current}
+
+    def fit_of(group):
+        key = tuple(c.effect for c in group)
+        if key not in fits:
+            fits[key] = _fit_joint(eng, current, list(group), _joint_start(eng, current, list(group), perp))
+        return fits[key]
+
+    joint = fit_of(members)
+    size = sum(lib[c.effect].size for c in members)
+    tests = acceptance.compare(eng, current, joint, size) if joint is not None else None
+    if tests is None or not (tests["t"] > cfg.z and tests["improvement"] >= cfg.min_improvement):
+        why = "the run failed" if tests is None else "; ".join(r for r in tests["reasons"] if not r.startswith("BIC"))
+        for c in members:
+            c.status += ("; fitted together with " + ", ".join(x.effect for x in members if x is not c)
+                         + f": rejected too ({why})")
+        return None
+    together = [c.effect for c in members]
+    alike = _look_alikes(joint, together)
+    k = len(members) - 1
+    while k >= 0 and members:
+        c = members[k]
+        without = fit_of([x for x in members if x is not c])
+        back = acceptance.compare(eng, without, joint, lib[c.effect].size) if without is not None else None
+        if back is not None and back["reasons"]:
+            c.status = ("rejected when fitted together with " + ", ".join(n for n in together if n != c.effect)
+                        + ": added last: " + "; ".join(back["reasons"]))
+            for x in members:
+                rho = alike.get((c.effect, x.effect), alike.get((x.effect, c.effect), 0.0))
+                if x is not c and rho > cfg.group_cosine:
+                    eng.notes.append(f"{x.effect} and {c.effect} cannot be told apart on this record (canonical "
+                                     f"correlation {rho:.3f} of their columns in the joint fit; {c.effect} added "
+                                     f"to {x.effect} fails the tests): a result naming {x.effect} may be {c.effect}")
+            members = [x for x in members if x is not c]
+            joint = without
+            k = len(members) - 1
+            continue
+        if back is not None:
+            c.train_ratio, c.heldout_improvement = back["train_ratio"], back["improvement"]
+            c.heldout_t, c.delta_bic = back["t"], back["delta_bic"]
+        k -= 1
+    if not members:
+        return None
+    for (a, b), rho in alike.items():
+        if rho > cfg.group_cosine and {a, b} <= {c.effect for c in members}:
+            eng.notes.append(f"{a} and {b} are alike on this record (canonical correlation {rho:.3f} of their "
+                             f"columns in the joint fit), yet told apart: each passes when added last to the other")
+    eng.notes.append(f"{' + '.join(together)} fitted together (the sparse screening's picks; none passed alone): "
+                     f"{', '.join(c.effect for c in members)} each pass the held-out and BIC tests when added last "
+                     f"to the others")
+    out, prev = [], current
+    for i, c in enumerate(members):
+        ev = joint if i == len(members) - 1 else fit_of(members[:i + 1])
+        if ev is None:
+            return None
+        c.estimate = tuple(float(x) for x in joint.model.effects[c.effect])
+        out.append((c, ev, acceptance.compare(eng, prev, ev, lib[c.effect].size)))
+        prev = ev
+    return out
 
 
 def _recheck(eng: Engine, current: Evaluation, added: str, ci: dict, steps: list, extension) -> Evaluation:

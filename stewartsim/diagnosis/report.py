@@ -281,13 +281,22 @@ def _split_words(diag: Diagnosis) -> str:
     return words
 
 
+def _apart_lines(diag: Diagnosis) -> list[str]:
+    """The "cannot be told apart" section: each pair of candidates the record cannot tell apart (from the notes)."""
+    pairs = [n_ for n_ in diag.notes if "cannot be told apart" in n_]
+    if not pairs:
+        return []
+    return heading("Cannot be told apart on this record") + [
+        "A result naming one of a pair may be the other, or a mix of both:", ""] + [f"* {n_}" for n_ in pairs] + [""]
+
+
 def _markdown(diag: Diagnosis, prov: Provenance, units: Mapping[str, str], backend: str, extension) -> str:
     L = heading(f"Diagnosis of `{diag.system}` against measured data", level=1)
     L.append(f"{prov.made_by()} Backend: {backend or 'given simulator'}.")
     L.append(f"Data: `{prov.inputs.get('data', '')}`; map: `{prov.inputs.get('map', '')}`. {diag.time.size} samples. "
              f"{_split_words(diag)} "
              f"{diag.n_simulations} simulations ({diag.n_failed} failed).\n")
-    L += _result_lines(diag, units) + terms_lines(getattr(diag, "terms", None)) + _steps_lines(diag)
+    L += _result_lines(diag, units) + _apart_lines(diag) + terms_lines(getattr(diag, "terms", None)) + _steps_lines(diag)
     if extension is not None:
         L += extension.report_lines(diag)
     L += input_path_lines(diag) + _rounds_lines(diag) + _residual_lines(diag, units)

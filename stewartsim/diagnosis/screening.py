@@ -67,6 +67,7 @@ def screen(eng: Engine, ev: Evaluation) -> tuple[list[Candidate], dict]:
     slots in the joint regression (a start for the fit).
     """
     r0 = eng.train_vec(ev.outputs)
+    eng.sparse_support = []  # set again by a sparse selection of this round
     base_slots = eng.cal_slots()
     for name in ev.model.effects:
         base_slots += eng.effect_slots(name, fixed_discrete=True)
