@@ -35,8 +35,9 @@ bench: fmus
 
 # 10^6 random legal and illegal FMI calls per binary (FMI 2 and 3), then every FMU built with
 # AddressSanitizer/UBSan into build/sanitize/fmus (not fmus/) and 10^5 calls per binary through
-# an instrumented harness: any sanitizer report fails (`make test` runs 10^4 per binary)
-SANITIZE = -O1 -fsanitize=address,undefined -fno-omit-frame-pointer -g
+# an instrumented harness: any sanitizer report fails (`make test` runs 10^4 per binary).
+# -O0: gcc 12 takes minutes per file with UBSan at -O1 and above, seconds at -O0
+SANITIZE = -O0 -fsanitize=address,undefined -fno-omit-frame-pointer -g
 
 fuzz: fmus
 	STEWARTSIM_FUZZ_CALLS=1000000 $(BIN)/python -m pytest -q -p no:cacheprovider tests/tools/test_fuzz.py
