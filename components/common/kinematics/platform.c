@@ -4,30 +4,7 @@
 #include <math.h>
 #include <string.h>
 
-/* the 3-vector helpers inlined at every use (the per-step fast path is made of them) */
-#define INLINE static inline __attribute__((always_inline))
-
-INLINE void cross(const double a[3], const double b[3], double c[3]) {
-    c[0] = a[1] * b[2] - a[2] * b[1];
-    c[1] = a[2] * b[0] - a[0] * b[2];
-    c[2] = a[0] * b[1] - a[1] * b[0];
-}
-
-INLINE double dot(const double a[3], const double b[3]) {
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-
-INLINE double norm(const double a[3]) { return sqrt(dot(a, a)); }
-
-INLINE void mat_vec(const double A[3][3], const double x[3], double y[3]) {
-    /* written out: gcc -O2 does not unroll a loop of three */
-    double y0 = A[0][0] * x[0] + A[0][1] * x[1] + A[0][2] * x[2];
-    double y1 = A[1][0] * x[0] + A[1][1] * x[1] + A[1][2] * x[2];
-    double y2 = A[2][0] * x[0] + A[2][1] * x[1] + A[2][2] * x[2];
-    y[0] = y0;
-    y[1] = y1;
-    y[2] = y2;
-}
+#include "vec3.h"
 
 void platform_setup(Platform *p, double base_radius, double platform_radius,
                     const double base_angle[N_LEGS], const double platform_angle[N_LEGS],

@@ -7,22 +7,7 @@
 #define PI 3.14159265358979323846
 #define TWO_PI (2.0 * PI)
 
-/* the 3-vector helpers inlined at every use, their loops written out (gcc -O2 does not
- * unroll a loop of three) */
-#define INLINE static inline __attribute__((always_inline))
-
-INLINE double dot3(const double a[3], const double b[3]) {
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-}
-
-INLINE void mat_vec3(const double A[3][3], const double x[3], double y[3]) {
-    double y0 = A[0][0] * x[0] + A[0][1] * x[1] + A[0][2] * x[2];
-    double y1 = A[1][0] * x[0] + A[1][1] * x[1] + A[1][2] * x[2];
-    double y2 = A[2][0] * x[0] + A[2][1] * x[1] + A[2][2] * x[2];
-    y[0] = y0;
-    y[1] = y1;
-    y[2] = y2;
-}
+#include "vec3.h"
 
 /* angle + 2 pi k for the integer k that brings it nearest to reference */
 static double wrap_to(double angle, double reference) {
@@ -105,10 +90,10 @@ static int legs_at(const RspsGeometry *g, const double pose[6], const double B[N
     int bad = 0;
     for (int i = 0; i < N_LEGS; i++) {
         RspsLeg *leg = &legs[i];
-        mat_vec3(R, g->A[i], leg->RA);
+        mat_vec(R, g->A[i], leg->RA);
 #pragma GCC unroll 3
         for (int k = 0; k < 3; k++) leg->L[k] = P[k] + leg->RA[k] - B[i][k];
-        leg->length = sqrt(dot3(leg->L, leg->L));
+        leg->length = sqrt(dot(leg->L, leg->L));
         if (!(leg->length > 0)) {
             if (!bad) bad = 1 + i;
 #pragma GCC unroll 3
@@ -138,7 +123,7 @@ static void pose_jacobian_at(const Rotation *rot, const RspsLeg legs[N_LEGS], do
 #pragma GCC unroll 3
         for (int k = 0; k < 3; k++) J[i][k] = Z[k];
 #pragma GCC unroll 3
-        for (int k = 0; k < 3; k++) J[i][3 + k] = dot3(rot->axis[k], m);
+        for (int k = 0; k < 3; k++) J[i][3 + k] = dot(rot->axis[k], m);
     }
 }
 
@@ -154,7 +139,7 @@ void rsps_hinge_jacobian(const RspsGeometry *g, const double theta[N_LEGS],
                          const RspsLeg legs[N_LEGS], double dl_dtheta[N_LEGS]) {
     for (int i = 0; i < N_LEGS; i++) {
         const double dB[3] = {-g->r_B * sin(theta[i]), g->r_B * cos(theta[i]), 0.0};
-        dl_dtheta[i] = -dot3(legs[i].Z, dB);
+        dl_dtheta[i] = -dot(legs[i].Z, dB);
     }
 }
 
@@ -163,7 +148,7 @@ void rsps_hinge_jacobian_at(const double B[N_LEGS][3], const RspsLeg legs[N_LEGS
     for (int i = 0; i < N_LEGS; i++) {
         /* (-r_B sin, r_B cos, 0): -(r_B sin) is (-r_B) sin exactly */
         const double dB[3] = {-B[i][1], B[i][0], 0.0};
-        dl_dtheta[i] = -dot3(legs[i].Z, dB);
+        dl_dtheta[i] = -dot(legs[i].Z, dB);
     }
 }
 
