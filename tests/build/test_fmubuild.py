@@ -17,9 +17,9 @@ def _files(name):
     ("Trajectory", set()),
     ("ActuatorServo", set()),
     ("RotaryMotionController", set()),
-    ("InverseKinematics", {"platform.c", "platform.h", "geometry.h"}),
-    ("CouplingCompensator", {"platform.c", "platform.h", "geometry.h"}),
-    ("RspsInverseKinematics", {"platform.c", "platform.h", "rsps.c", "rsps.h"}),
+    ("InverseKinematics", {"platform.c", "platform.h", "geometry.h", "vec3.h"}),
+    ("CouplingCompensator", {"platform.c", "platform.h", "geometry.h", "vec3.h"}),
+    ("RspsInverseKinematics", {"platform.c", "platform.h", "rsps.c", "rsps.h", "vec3.h"}),
 ])
 def test_a_component_has_model_c_the_fmi_layer_and_what_it_declares(name, extra):
     files = _files(name)
