@@ -18,6 +18,9 @@ endif()
 
 set(COMMON ${CMAKE_SOURCE_DIR}/components/common)
 set(FMU_OPT_FLAGS -O3 -fno-math-errno)
+# flags of an instrumented build (`stewartsim build --cflags`), after FMU_OPT_FLAGS so that
+# e.g. its -O0 wins; empty in the normal build
+set(FMU_EXTRA_FLAGS "" CACHE STRING "extra compile flags of every FMU target, after the optimisation flags")
 
 foreach(name IN LISTS COMPONENTS)
     # MODEL_SOURCES (model.c and the [model] sources of variables.toml) and MODEL_INCLUDE_DIRS
@@ -37,7 +40,7 @@ foreach(name IN LISTS COMPONENTS)
         # -O3 -fno-math-errno: portable (no -march) and IEEE semantics kept (no -ffast-math);
         # -fno-math-errno only drops errno setting, so sqrt and friends inline. Checked
         # bit-identical with -O2 on every component's outputs (issue 12).
-        target_compile_options(${target} PRIVATE -Wall -Wextra -Werror ${FMU_OPT_FLAGS})
+        target_compile_options(${target} PRIVATE -Wall -Wextra -Werror ${FMU_OPT_FLAGS} ${FMU_EXTRA_FLAGS})
         # every symbol resolved at link time: a source missing from MODEL_SOURCES fails here
         target_link_options(${target} PRIVATE "LINKER:--no-undefined")
         target_link_libraries(${target} PRIVATE m)
@@ -52,7 +55,7 @@ endforeach()
 
 # The platform kinematics as a plain shared library, for the Jacobian tests (ctypes)
 add_library(platform SHARED ${COMMON}/kinematics/platform.c)
-target_compile_options(platform PRIVATE -Wall -Wextra -Werror ${FMU_OPT_FLAGS})
+target_compile_options(platform PRIVATE -Wall -Wextra -Werror ${FMU_OPT_FLAGS} ${FMU_EXTRA_FLAGS})
 target_link_libraries(platform PRIVATE m)
 set_target_properties(platform PROPERTIES C_STANDARD 99)
 

@@ -31,6 +31,7 @@ import argparse
 import json
 import os
 import re
+import shlex
 import shutil
 import subprocess
 import sys
@@ -235,8 +236,11 @@ def build(names: list[str] | None = None, root: Path = ROOT, build_dir: Path | N
         comps[name] = (comp, token, sources, folder)
 
     out = None if not quiet else subprocess.DEVNULL
+    # the compile flags go after the project's own optimisation flags too (FMU_EXTRA_FLAGS,
+    # a CMake list), so that an instrumented build's -O0 wins over -O3
     flags = [f"-DCMAKE_C_FLAGS={cflags}", f"-DCMAKE_SHARED_LINKER_FLAGS={cflags}",
-             f"-DCMAKE_EXE_LINKER_FLAGS={cflags}"] if cflags else []
+             f"-DCMAKE_EXE_LINKER_FLAGS={cflags}",
+             f"-DFMU_EXTRA_FLAGS={';'.join(shlex.split(cflags))}"] if cflags else []
     subprocess.run(["cmake", "-S", str(root), "-B", str(build_dir),
                     f"-DFMI_HEADERS={fmi_headers()}", f"-DGEN_DIR={gen_dir}",
                     f"-DCOMPONENTS={';'.join(names)}", "-DCMAKE_BUILD_TYPE=Release", *flags],
