@@ -62,29 +62,8 @@ class Simulator(Protocol):
     def supports(self, parameter: str) -> bool: ...
 
 
-class _RecordInputs:
-    """The measured inputs of one run, as the scenario of a kept execution.
-
-    An execution takes its scenario before setup; a kept one needs the inputs of each
-    run's length (a shorter run ends its table on its own last sample, as a fresh
-    execution's would). :attr:`scenario` is a :class:`Scenario` that samples whatever
-    :meth:`use` last built, so the samples are the bits a fresh execution gets.
-    """
-
-    def __init__(self, names: list[str], first: "Scenario"):
-        from stewartsim.master.scenario import Scenario
-
-        self.current = first
-        self.scenario = Scenario(names, lambda times: self.current.sample(times), first.start_time,
-                                 first.end_time, first.description)
-
-    def use(self, scenario: "Scenario") -> None:
-        self.current = scenario
-        self.scenario.start_time, self.scenario.end_time = scenario.start_time, scenario.end_time
-
-
 class _Kept:
-    """The execution a simulator keeps between runs: ``(Execution, Recorder, _RecordInputs or None)``.
+    """The execution a simulator keeps between runs: ``(Execution, Recorder, SwappedScenario or None)``.
 
     Closed by :meth:`FmuSimulator.close`, after a failed run, or by a finalizer when the
     simulator is collected or its process exits (a worker's FMU instances and unpacked
@@ -255,12 +234,13 @@ class FmuSimulator:
 
         from stewartsim.master.execution import Execution
         from stewartsim.master.observer import Recorder
+        from stewartsim.master.scenario import SwappedScenario
 
         ex = Execution(self.system_path, parameters=params, algorithm=self.algorithm, fmi_version=self.fmi_version)
         try:
             inputs = None
             if scenario is not None:
-                inputs = _RecordInputs(list(self.inputs), scenario) if params is None else None
+                inputs = SwappedScenario(scenario) if params is None else None
                 ex.set_scenario(scenario if inputs is None else inputs.scenario)
             rec = ex.add_observer(Recorder(list(self.outputs)))
             ex.setup(start_time=self.start_time, stop_time=stop_time)

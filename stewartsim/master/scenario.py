@@ -29,7 +29,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["Scenario", "check_interpolation"]
+__all__ = ["Scenario", "SwappedScenario", "check_interpolation"]
 
 
 def check_interpolation(kind: str) -> str:
@@ -163,3 +163,24 @@ class Scenario:
         if self.end_time is not None and stop > self.end_time + tol:
             raise ValueError(f"the scenario ({self.description}) ends at {self.end_time:g} s, "
                              f"before the run's stop {stop:g} s")
+
+
+class SwappedScenario:
+    """A scenario whose samples come from another one, swapped between runs.
+
+    An execution takes its scenario before setup; an execution kept between runs
+    (:meth:`~stewartsim.master.execution.Execution.reset`) needs each run's own inputs.
+    Give it :attr:`scenario` once, then :meth:`use` the run's scenario before each reset:
+    the samples are the bits that run's scenario gives a fresh execution.
+    """
+
+    def __init__(self, first: Scenario):
+        self.current = first
+        self.scenario = Scenario(first.variables, lambda times: self.current.sample(times),
+                                 first.start_time, first.end_time, first.description)
+
+    def use(self, scenario: Scenario) -> None:
+        """Sample `scenario` from now on (its time range and description too)."""
+        self.current = scenario
+        sc = self.scenario
+        sc.start_time, sc.end_time, sc.description = scenario.start_time, scenario.end_time, scenario.description

@@ -31,7 +31,7 @@ import numpy as np
 from stewartsim.errors import InputError
 from stewartsim.master.execution import Execution
 from stewartsim.master.observer import Recorder
-from stewartsim.master.scenario import Scenario
+from stewartsim.master.scenario import Scenario, SwappedScenario
 from stewartsim.system.ssp import load_system
 from stewartsim.tuning.loops import LoopModel
 from stewartsim.tuning.system import LoopSetup
@@ -112,22 +112,7 @@ def _smoothstep(t: np.ndarray, duration: float) -> np.ndarray:
     return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
 
 
-class _SwappedScenario:
-    """A scenario whose samples come from the run's own: a kept execution takes its scenario
-    before setup, each run brings another (:meth:`use` before the reset)."""
-
-    def __init__(self, first: Scenario):
-        self.current = first
-        self.scenario = Scenario(first.variables, lambda times: self.current.sample(times),
-                                 first.start_time, first.end_time, first.description)
-
-    def use(self, scenario: Scenario) -> None:
-        self.current = scenario
-        sc = self.scenario
-        sc.start_time, sc.end_time, sc.description = scenario.start_time, scenario.end_time, scenario.description
-
-
-#: the kept executions while :func:`reuse_executions` is on: key -> (Execution, Recorder, _SwappedScenario)
+#: the kept executions while :func:`reuse_executions` is on: key -> (Execution, Recorder, SwappedScenario)
 _KEPT: dict | None = None
 
 
@@ -166,7 +151,7 @@ def _kept_execution(setup: LoopSetup, stop: float, record: list[str], scenario: 
     key = (str(setup.origin), tuple(record), None if scenario is None else tuple(scenario.variables))
     if key not in _KEPT:
         ex = Execution(load_system(setup.origin))
-        swapped = _SwappedScenario(scenario) if scenario is not None else None
+        swapped = SwappedScenario(scenario) if scenario is not None else None
         try:
             if swapped is not None:
                 ex.set_scenario(swapped.scenario)
