@@ -567,28 +567,65 @@ def _c_literal(v: Variable, value) -> str:
     return str(int(value))
 
 
+def _stored_after(a: Variable, b: Variable, after: dict[str, str]) -> bool:
+    """Whether Float64 ``b`` is stored right after Float64 ``a``: the next element of its array,
+    or the first of the field declared next (the header asserts the offsets)."""
+    if a.type != "Float64" or b.type != "Float64":
+        return False
+    if a.field == b.field:
+        return b.index == a.index + 1
+    return after.get(a.field) == b.field and a.index == a.size - 1 and b.index <= 0
+
+
+def _block_tables(comp: Component, order: list[str]) -> dict[str, list[str]]:
+    """The shared layer's get/set tables in C (``order``: the fields as declared): ``table``, the
+    VARIABLES rows by vr with their ``run`` (how many rows from this one on are one Float64 block:
+    consecutive references, one causality and tunability, stored one after the other; 0 for
+    other types); ``index``, vr -> 1 + row (empty from vr 65536 on: a binary search); ``terms``,
+    the Float64 outputs' finiteness check per block stored one after the other; ``asserts``, the
+    offsets of a block that spans two fields."""
+    after = dict(zip(order, order[1:]))
+    cause = {c: f"CAUSALITY_{c.upper()}" for c in _CAUSALITIES}
+    by_vr = sorted(comp.variables, key=lambda v: v.vr)
+    runs, junctions = [0] * (len(by_vr) + 1), set()
+    for k in range(len(by_vr) - 1, -1, -1):
+        v, w = by_vr[k], by_vr[k + 1] if k + 1 < len(by_vr) else None
+        joined = (w is not None and w.vr == v.vr + 1 and w.causality == v.causality and _stored_after(v, w, after)
+                  and (w.variability == "tunable") == (v.variability == "tunable"))
+        runs[k] = 0 if v.type != "Float64" else runs[k + 1] + 1 if joined else 1
+        if joined and v.field != w.field:
+            junctions.add((v.field, w.field))
+    table = [f'    {{{v.vr}, TYPE_{v.type.upper()}, {cause[v.causality]}, '
+             f'{"true" if v.variability == "tunable" else "false"}, '
+             f'offsetof(ModelData, {v.c_lvalue}), "{v.name}", {run}}},' for v, run in zip(by_vr, runs)]
+    rows = {v.vr: k + 1 for k, v in enumerate(by_vr)}
+    index = [rows.get(r, 0) for r in range(by_vr[-1].vr + 1)] if by_vr and by_vr[-1].vr < 65536 else []
+    stored = sorted((v for v in comp.variables if v.type == "Float64" and v.causality == "output"),
+                    key=lambda v: (order.index(v.field), v.index))
+    blocks: list[list[Variable]] = []
+    for v in stored:
+        joined = blocks and _stored_after(blocks[-1][-1], v, after)
+        junctions |= {(blocks[-1][-1].field, v.field)} if joined and blocks[-1][-1].field != v.field else set()
+        blocks[-1].append(v) if joined else blocks.append([v])
+    return {"table": table, "index": index,
+            "terms": [f"        | nonfinite_bits(p + offsetof(ModelData, {b[0].c_lvalue}), {len(b)})" for b in blocks],
+            "asserts": [f"typedef char stored_after_{a}[offsetof(ModelData, {b}) == offsetof(ModelData, {a}) + "
+                        f"sizeof(((ModelData *)0)->{a}) ? 1 : -1];" for a, b in sorted(junctions)]}
+
+
 def generate_header(comp: Component, token: str) -> str:
-    """C header: ModelData, set_start_values() and the value-reference table."""
-    fields, seen = [], set()
+    """C header: ModelData, set_start_values() and the tables of the shared layer's get/set."""
+    fields, order = [], []
     for v in comp.variables:
-        if v.field in seen:
+        if v.field in order:
             continue
-        seen.add(v.field)
+        order.append(v.field)
         ctype = _TYPES[v.type][0]
         dim = f"[{v.size_expr or v.size}]" if v.size else ""
         fields.append(f"    {ctype} {v.field}{dim};  /* {v.description} [{v.unit or '1'}] */")
     starts = [f"    d->{v.c_lvalue} = {_c_literal(v, v.start if v.start is not None else 0)};"
               for v in comp.variables]
-    cause = {"parameter": "CAUSALITY_PARAMETER", "input": "CAUSALITY_INPUT",
-             "output": "CAUSALITY_OUTPUT", "local": "CAUSALITY_LOCAL"}
-    table = [f'    {{{v.vr}, TYPE_{v.type.upper()}, {cause[v.causality]}, '
-             f'{"true" if v.variability == "tunable" else "false"}, '
-             f'offsetof(ModelData, {v.c_lvalue}), "{v.name}"}},'
-             for v in sorted(comp.variables, key=lambda v: v.vr)]
-    # the Float64 outputs' offsets, so the per-step finiteness check reads only those
-    outputs = [f"    offsetof(ModelData, {v.c_lvalue}),"
-               for v in sorted(comp.variables, key=lambda v: v.vr)
-               if v.type == "Float64" and v.causality == "output"]
+    t = _block_tables(comp, order)
     return "\n".join([
         f"/* Generated from components/{comp.base or comp.name}/variables.toml"
         + (f" (variant {comp.name})" if comp.base else "") + " by stewartsim.build.codegen: do not edit. */",
@@ -602,9 +639,19 @@ def generate_header(comp: Component, token: str) -> str:
         "typedef struct {", *fields, "} ModelData;", "",
         "#ifdef FMI_COMMON_TABLES",
         "static void set_start_values(ModelData *d) {", *starts, "}", "",
-        "static const VariableInfo VARIABLES[N_VARIABLES] = {", *table, "};", "",
-        f"#define N_FLOAT64_OUTPUTS {len(outputs)}",
-        "static const size_t FLOAT64_OUTPUTS[N_FLOAT64_OUTPUTS + 1] = {", *outputs, "    0};",
+        "/* by value reference: vr, type, causality, tunable, offset, name, run (how many rows from",
+        " * this one on are one Float64 block: consecutive references stored one after the other) */",
+        "static const VariableInfo VARIABLES[N_VARIABLES] = {", *t["table"], "};", "",
+        "/* value reference -> 1 + its row of VARIABLES, 0 for none (size 0: a binary search) */",
+        f"#define VR_INDEX_SIZE {len(t['index'])}",
+        *(["static const unsigned short VR_INDEX[VR_INDEX_SIZE] = {", *("    " + ", ".join(map(str, t["index"][k:k + 24])) + ","
+                                                                      for k in range(0, len(t["index"]), 24)), "};"]
+          if t["index"] else []), "",
+        "/* nonzero when a Float64 output is not finite (its blocks stored one after the other) */",
+        "static inline uint64_t outputs_nonfinite(const ModelData *d) {",
+        "    const char *p = (const char *)d;", "    (void)p;", "    return 0", *t["terms"], "        ;", "}",
+        *(["", "/* blocks that span two fields: the second field stored right after the first */", *t["asserts"]]
+          if t["asserts"] else []),
         "#endif", "", "#endif", ""])
 
 
@@ -748,7 +795,6 @@ def build_description_xml(comp: Component, sources: list[str]) -> str:
             f'<fmiBuildDescription fmiVersion="3.0">\n'
             f'  <BuildConfiguration modelIdentifier="{comp.name}">\n'
             f'    <SourceFileSet language="C99">\n{files}\n'
-            f''
             f'    </SourceFileSet>\n'
             f'  </BuildConfiguration>\n'
             f'</fmiBuildDescription>\n')

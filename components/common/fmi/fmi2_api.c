@@ -117,7 +117,6 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     BEGIN(GET_STATES)
     CALL(common_begin_get(comp, __func__, nvr, nvr));
     CALL(common_get_float64s(comp, __func__, vr, nvr, value));
-    CALL(common_check_gotten(comp, __func__, vr, nvr, value));
     FINISH
 }
 

@@ -99,7 +99,6 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
     BEGIN(GET_STATES)
     CALL(common_begin_get(comp, __func__, nvr, nValues));
     CALL(common_get_float64s(comp, __func__, vr, nvr, values));
-    CALL(common_check_gotten(comp, __func__, vr, nvr, values));
     FINISH
 }
 

@@ -170,23 +170,11 @@ void common_free(ModelInstance *comp) {
     free(comp);
 }
 
-bool common_allowed(ModelInstance *comp, const char *function, int states) {
-    if (!comp) return false;
-    if (comp->state & states) return true;
+bool common_refuse(ModelInstance *comp, const char *function) {
     log_status(comp, STATUS_ERROR, "%s is not allowed in state %s.", function,
                state_name(comp->state));
     if (comp->state != STATE_FATAL) comp->state = STATE_ERROR;
     return false;
-}
-
-/* Every FMI entry point returns through here: an error moves the instance to the error
- * state, a fatal to the fatal state. */
-Status common_finish(ModelInstance *comp, Status status) {
-    if (comp) {
-        if (status == STATUS_ERROR && comp->state != STATE_FATAL) comp->state = STATE_ERROR;
-        if (status == STATUS_FATAL) comp->state = STATE_FATAL;
-    }
-    return status;
 }
 
 Status common_setup_experiment(ModelInstance *comp, double startTime, bool stopTimeDefined,
@@ -204,14 +192,9 @@ Status common_setup_experiment(ModelInstance *comp, double startTime, bool stopT
 }
 
 static Status check_outputs_finite(ModelInstance *comp, const char *when) {
-    /* One pass over the Float64 outputs (FLOAT64_OUTPUTS, generated): x * 0 is 0 for a
-     * finite x and NaN for an infinite or NaN one. Only when the sum is not 0 does the table
-     * walk below find the culprit and name it. */
-    const char *data = (const char *)&comp->data;
-    double sum = 0;
-    for (size_t k = 0; k < N_FLOAT64_OUTPUTS; k++)
-        sum += *(const double *)(data + FLOAT64_OUTPUTS[k]) * 0.0;
-    if (sum == 0) return STATUS_OK;
+    /* One pass over the Float64 outputs' blocks (outputs_nonfinite, generated); only when it
+     * finds one does the table walk below find the first by value reference and name it. */
+    if (!outputs_nonfinite(&comp->data)) return STATUS_OK;
     for (size_t k = 0; k < N_VARIABLES; k++) {
         const VariableInfo *v = &VARIABLES[k];
         if (v->type != TYPE_FLOAT64 || v->causality != CAUSALITY_OUTPUT) continue;
@@ -247,7 +230,8 @@ Status common_exit_initialization(ModelInstance *comp) {
 }
 
 Status common_do_step(ModelInstance *comp, double t, double h) {
-    double tolerance = 1e-9 * fmax(1.0, fabs(comp->time));
+    double now = fabs(comp->time);  /* fmax(1.0, now), inline (now is never NaN) */
+    double tolerance = 1e-9 * (now > 1.0 ? now : 1.0);
     if (!isfinite(t) || fabs(t - comp->time) > tolerance)
         return log_status(comp, STATUS_ERROR,
                           "Expected currentCommunicationPoint = %.17g but was %.17g",
@@ -308,8 +292,12 @@ Status common_not_supported(ModelInstance *comp, const char *function) {
 /* ---- value references ----------------------------------------------------------------- */
 
 static const VariableInfo *find_variable(unsigned int vr) {
-    /* VARIABLES is sorted by vr: a binary search (runs of consecutive references are
-     * found once by the block paths below) */
+#if VR_INDEX_SIZE > 0
+    /* the generated index: one load */
+    unsigned int row = vr < VR_INDEX_SIZE ? VR_INDEX[vr] : 0;
+    return row ? &VARIABLES[row - 1] : NULL;
+#else
+    /* references of 65536 and more: VARIABLES is sorted by vr, a binary search */
     size_t lo = 0, hi = N_VARIABLES;
     while (lo < hi) {
         size_t mid = (lo + hi) / 2;
@@ -318,6 +306,7 @@ static const VariableInfo *find_variable(unsigned int vr) {
         if (here < vr) lo = mid + 1; else hi = mid;
     }
     return NULL;
+#endif
 }
 
 static const char *type_name(VarType t) {
@@ -333,14 +322,13 @@ static const char *causality_name(Causality c) {
     }
 }
 
-Status common_begin_get(ModelInstance *comp, const char *f, size_t nvr, size_t nValues) {
-    if (nvr != nValues)
-        return log_status(comp, STATUS_ERROR, "%s: expected nValues = %zu but was %zu", f, nvr,
-                          nValues);
-    return STATUS_OK;
+Status common_count_mismatch(ModelInstance *comp, const char *f, size_t nvr, size_t nValues) {
+    return log_status(comp, STATUS_ERROR, "%s: expected nValues = %zu but was %zu", f, nvr,
+                      nValues);
 }
 
-Status common_check_gotten(ModelInstance *comp, const char *f, const unsigned int vr[], size_t nvr,
+/* An error naming the first non-finite of values[0..nvr) (after a Float64 get). */
+static Status check_gotten(ModelInstance *comp, const char *f, const unsigned int vr[], size_t nvr,
                            const double values[]) {
     for (size_t i = 0; i < nvr; i++)
         if (!isfinite(values[i]))
@@ -359,13 +347,6 @@ static Status fresh(ModelInstance *comp, const char *f, const VariableInfo *v) {
     return STATUS_OK;
 }
 
-Status common_begin_set(ModelInstance *comp, const char *f, size_t nvr, size_t nValues) {
-    if (nvr != nValues)
-        return log_status(comp, STATUS_ERROR, "%s: expected nValues = %zu but was %zu", f, nvr,
-                          nValues);
-    return STATUS_OK;
-}
-
 static void *address(ModelInstance *comp, const VariableInfo *v) {
     return (char *)&comp->data + v->offset;
 }
@@ -374,10 +355,8 @@ static void *address(ModelInstance *comp, const VariableInfo *v) {
 static Status check_access(ModelInstance *comp, const char *f, unsigned int vr,
                            const VariableInfo *v, VarType type, bool forSet,
                            const VariableInfo **out) {
-    if (vr == 0 && type == TYPE_FLOAT64 && !forSet) {
-        *out = NULL;  /* time */
-        return STATUS_OK;
-    }
+    *out = NULL;
+    if (vr == 0 && type == TYPE_FLOAT64 && !forSet) return STATUS_OK;  /* time */
     if (!v)
         return log_status(comp, STATUS_ERROR, "%s: unknown value reference %u", f, vr);
     if (v->type != type)
@@ -440,13 +419,17 @@ Status common_get_boolean(ModelInstance *comp, const char *f, unsigned int vr, b
     return s;
 }
 
+static Status refuse_nonfinite(ModelInstance *comp, const char *f, const VariableInfo *v,
+                               unsigned int vr, double value) {
+    return log_status(comp, STATUS_ERROR, "%s: value %g for %s (value reference %u) is not finite",
+                      f, value, v->name, vr);
+}
+
 Status common_set_float64(ModelInstance *comp, const char *f, unsigned int vr, double value) {
     const VariableInfo *v;
     Status s = lookup(comp, f, vr, TYPE_FLOAT64, true, &v);
     if (s != STATUS_OK) return s;
-    if (!isfinite(value))
-        return log_status(comp, STATUS_ERROR, "%s: value %g for %s (value reference %u) is not finite",
-                          f, value, v->name, vr);
+    if (!isfinite(value)) return refuse_nonfinite(comp, f, v, vr, value);
     *(double *)address(comp, v) = value;
     return STATUS_OK;
 }
@@ -467,57 +450,103 @@ Status common_set_boolean(ModelInstance *comp, const char *f, unsigned int vr, b
 
 /* ---- the block fast path: runs of consecutive value references ------------------------ */
 
-/* How many of vr[0..n) are a run starting at v: the table's next entries, Float64, the
- * same causality and tunability, stored one after the other (an array, or adjacent
- * scalars). 0 when v does not start one. */
-static size_t float64_run(const VariableInfo *v, const unsigned int vr[], size_t n) {
-    if (!v || v->type != TYPE_FLOAT64 || vr[0] == 0) return 0;
-    const VariableInfo *end = VARIABLES + N_VARIABLES;
+/* The variable of vr[0] and how many of vr[0..n) are one block with it: the generated run
+ * (consecutive references, Float64, one causality and tunability, stored one after the
+ * other) as far as the caller's references go on consecutively. 0 when vr[0] is not a Float64
+ * variable (time, unknown, another type): the scalar path says what it is. */
+static size_t float64_block(const unsigned int vr[], size_t n, const VariableInfo **v) {
+    const VariableInfo *row = find_variable(vr[0]);
+    *v = row;
+    size_t run = row ? row->run : 0;
+    if (run > n) run = n;
+    if (run == 0) return 0;
     size_t k = 1;
-    while (k < n && v + k < end && v[k].vr == vr[k] && v[k].type == TYPE_FLOAT64 &&
-           v[k].causality == v->causality && v[k].tunable == v->tunable &&
-           v[k].offset == v->offset + k * sizeof(double))
-        k++;
+    while (k < run && vr[k] == vr[0] + k) k++;
     return k;
+}
+
+/* The bits of x - x: 0 for a finite x (see nonfinite_bits). */
+static inline uint64_t nonfinite_bit(double x) {
+    double d = x - x;
+    uint64_t bits;
+    memcpy(&bits, &d, sizeof bits);
+    return bits;
+}
+
+/* Copy n doubles from src to dst; nonfinite_bits of them, in the same pass. */
+static uint64_t copy_float64s(double *dst, const void *src, size_t n) {
+    uint64_t bad = 0;
+    for (size_t k = 0; k < n; k++) {
+        double x;
+        memcpy(&x, (const char *)src + k * sizeof(double), sizeof x);
+        dst[k] = x;
+        bad |= nonfinite_bit(x);
+    }
+    return bad;
+}
+
+/* The scalar path of a get during initialisation with values set since the outputs were
+ * calculated (an output read recomputes them first). */
+static Status get_float64s_scalar(ModelInstance *comp, const char *f, const unsigned int vr[],
+                                  size_t nvr, double values[]) {
+    Status status = STATUS_OK;
+    for (size_t i = 0; i < nvr; i++) {
+        status = worst(status, common_get_float64(comp, f, vr[i], &values[i]));
+        if (status > STATUS_DISCARD) return status;
+    }
+    return worst(status, check_gotten(comp, f, vr, nvr, values));
 }
 
 Status common_get_float64s(ModelInstance *comp, const char *f, const unsigned int vr[], size_t nvr,
                            double values[]) {
-    Status status = STATUS_OK;
-    /* during initialisation an output read after a set is recomputed: the scalar path */
-    bool plain = !(comp->state == STATE_INITIALIZATION && comp->dirty);
+    if (comp->state == STATE_INITIALIZATION && comp->dirty)
+        return get_float64s_scalar(comp, f, vr, nvr, values);
+    /* otherwise no get recomputes: the scalar path returns OK or an error, and every value
+     * is written before the finiteness check */
+    uint64_t bad = 0;
     for (size_t i = 0; i < nvr;) {
-        const VariableInfo *v = plain ? find_variable(vr[i]) : NULL;
-        size_t n = float64_run(v, vr + i, nvr - i);
+        const VariableInfo *v;
+        size_t n = float64_block(vr + i, nvr - i, &v);
         if (n == 0) {
-            status = worst(status, common_get_float64(comp, f, vr[i], &values[i]));
-            if (status > STATUS_DISCARD) return status;
-            i++;
-            continue;
+            Status s = common_get_float64(comp, f, vr[i], &values[i]);
+            if (s > STATUS_DISCARD) return s;
+            bad |= nonfinite_bit(values[i]);
+            n = 1;
+        } else if (n == 1) {
+            double x = *(const double *)address(comp, v);
+            values[i] = x;
+            bad |= nonfinite_bit(x);
+        } else {
+            bad |= copy_float64s(&values[i], address(comp, v), n);
         }
-        memcpy(&values[i], address(comp, v), n * sizeof(double));
         i += n;
     }
-    return status;
+    return bad ? check_gotten(comp, f, vr, nvr, values) : STATUS_OK;
 }
 
 Status common_set_float64s(ModelInstance *comp, const char *f, const unsigned int vr[], size_t nvr,
                            const double values[]) {
     for (size_t i = 0; i < nvr;) {
-        const VariableInfo *v = find_variable(vr[i]);
-        size_t n = float64_run(v, vr + i, nvr - i);
-        bool finite = n > 0;
-        for (size_t k = 0; k < n && finite; k++) finite = isfinite(values[i + k]);
-        if (!finite) {  /* not a run, or a value to refuse: the scalar path says why */
+        const VariableInfo *v;
+        size_t n = float64_block(vr + i, nvr - i, &v);
+        if (n == 0) {  /* not a Float64 variable: the scalar path says why */
             Status s = common_set_float64(comp, f, vr[i], values[i]);
             if (s != STATUS_OK) return s;
             i++;
             continue;
         }
-        const VariableInfo *first;  /* causality and state checked once for the run */
+        const VariableInfo *first;  /* causality and state checked once for the block */
         Status s = check_access(comp, f, vr[i], v, TYPE_FLOAT64, true, &first);
         if (s != STATUS_OK) return s;
-        memcpy(address(comp, first), &values[i], n * sizeof(double));
+        double *to = (double *)address(comp, first);
+        if (nonfinite_bits(&values[i], n)) {
+            /* the values before the first non-finite one are stored, as one by one */
+            size_t k = 0;
+            for (; isfinite(values[i + k]); k++) to[k] = values[i + k];
+            return refuse_nonfinite(comp, f, first + k, vr[i + k], values[i + k]);
+        }
+        if (n == 1) to[0] = values[i];
+        else memcpy(to, &values[i], n * sizeof(double));
         i += n;
     }
     return STATUS_OK;

@@ -24,6 +24,7 @@ typedef struct {
     bool tunable;
     size_t offset;      /* offsetof(ModelData, field) */
     const char *name;
+    unsigned int run;   /* Float64: rows from this one on that are one block (0 for other types) */
 } VariableInfo;
 
 typedef enum {
@@ -34,6 +35,26 @@ typedef enum {
     STATE_ERROR          = 1 << 4,
     STATE_FATAL          = 1 << 5,
 } ModelState;
+
+#ifdef FMI_COMMON_TABLES
+#include <string.h>
+
+/* The OR of the bits of x - x over the n doubles at p: 0 when every one is finite (x - x is
+ * +0 for a finite x, NaN for an infinite or NaN one; a directed rounding mode may give -0,
+ * which only sends the caller to its exact, slower check). */
+static inline uint64_t nonfinite_bits(const void *p, size_t n) {
+    uint64_t bad = 0;
+    for (size_t k = 0; k < n; k++) {
+        double x, d;
+        uint64_t bits;
+        memcpy(&x, (const char *)p + k * sizeof(double), sizeof x);
+        d = x - x;
+        memcpy(&bits, &d, sizeof bits);
+        bad |= bits;
+    }
+    return bad;
+}
+#endif
 
 #include "model_variables.h"
 
@@ -127,7 +148,26 @@ ModelInstance *common_instantiate(const char *instanceName, int fmiVersion,
                                   const char *token, void *environment, void *logger,
                                   LogMessageFn logMessage, bool loggingOn);
 void common_free(ModelInstance *comp);
-bool common_allowed(ModelInstance *comp, const char *function, int states);
+/* A call in a state that does not allow it: logs, moves to the error state, returns false. */
+bool common_refuse(ModelInstance *comp, const char *function);
+
+/* Whether comp may be called in its state (one of `states`); else common_refuse. Inline: it
+ * is on the path of every get, set and step. */
+static inline bool common_allowed(ModelInstance *comp, const char *function, int states) {
+    if (!comp) return false;
+    return (comp->state & states) ? true : common_refuse(comp, function);
+}
+
+/* Every FMI entry point returns through here: an error moves the instance to the error
+ * state, a fatal to the fatal state. */
+static inline Status common_finish(ModelInstance *comp, Status status) {
+    if (comp && status >= STATUS_ERROR) {
+        if (status == STATUS_ERROR && comp->state != STATE_FATAL) comp->state = STATE_ERROR;
+        if (status == STATUS_FATAL) comp->state = STATE_FATAL;
+    }
+    return status;
+}
+
 Status common_setup_experiment(ModelInstance *comp, double startTime, bool stopTimeDefined,
                                double stopTime);
 Status common_enter_initialization(ModelInstance *comp);
@@ -136,7 +176,6 @@ Status common_do_step(ModelInstance *comp, double t, double h);
 Status common_terminate(ModelInstance *comp);
 Status common_reset(ModelInstance *comp);
 Status common_not_supported(ModelInstance *comp, const char *function);
-Status common_finish(ModelInstance *comp, Status status);
 
 /* Value-reference dispatch: one scalar per call; they log and return an error for an
  * unknown reference, a wrong type, a variable that cannot be set now, a non-finite value. */
@@ -146,19 +185,23 @@ Status common_get_boolean(ModelInstance *comp, const char *f, unsigned int vr, b
 Status common_set_float64(ModelInstance *comp, const char *f, unsigned int vr, double value);
 Status common_set_int32(ModelInstance *comp, const char *f, unsigned int vr, int32_t value);
 Status common_set_boolean(ModelInstance *comp, const char *f, unsigned int vr, bool value);
-/* Float64 get/set of nvr references: a run of consecutive references stored one after the
- * other is found once and copied as a block (Set: every value of the run checked finite
- * first, the causality and state once); the same statuses and messages as calling the
- * scalar functions in order. */
+/* Float64 get/set of nvr references: a run of consecutive references that the generated
+ * table makes one block (VariableInfo.run) is found with one index lookup and copied as a
+ * block (Set: the causality and state checked once, every value of the run checked finite
+ * before any is stored); the same statuses and messages as calling the scalar functions in
+ * order. Get ends with an error naming the first non-finite value it read (NaN never leaves
+ * an FMU with OK, in any state, the error state included). */
 Status common_get_float64s(ModelInstance *comp, const char *f, const unsigned int vr[], size_t nvr,
                            double values[]);
 Status common_set_float64s(ModelInstance *comp, const char *f, const unsigned int vr[], size_t nvr,
                            const double values[]);
-Status common_begin_get(ModelInstance *comp, const char *f, size_t nvr, size_t nValues);
-/* After a Float64 get: an error naming the first non-finite value (NaN never leaves an
- * FMU with OK, in any state, the error state included). */
-Status common_check_gotten(ModelInstance *comp, const char *f, const unsigned int vr[], size_t nvr,
-                           const double values[]);
-Status common_begin_set(ModelInstance *comp, const char *f, size_t nvr, size_t nValues);
+/* FMI 3 passes nValues besides nvr: an error unless they are equal. */
+Status common_count_mismatch(ModelInstance *comp, const char *f, size_t nvr, size_t nValues);
+static inline Status common_begin_get(ModelInstance *comp, const char *f, size_t nvr, size_t nValues) {
+    return nvr == nValues ? STATUS_OK : common_count_mismatch(comp, f, nvr, nValues);
+}
+static inline Status common_begin_set(ModelInstance *comp, const char *f, size_t nvr, size_t nValues) {
+    return nvr == nValues ? STATUS_OK : common_count_mismatch(comp, f, nvr, nValues);
+}
 
 #endif /* FMI_COMMON_H */
