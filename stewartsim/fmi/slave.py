@@ -149,6 +149,20 @@ _FUNCTIONS = {2: {"Float64": ("fmi2GetReal", "fmi2SetReal"),
                   "Boolean": ("fmi3GetBoolean", "fmi3SetBoolean")}}
 
 
+class _RawFunction(ctypes._CFuncPtr):
+    """The type of the raw C calls of ports and steppers: cdecl, returning the FMI status.
+
+    What ``ctypes.PYFUNCTYPE(ctypes.c_int)`` makes, with two costs of every call less (a
+    get of six values is some 3300 instructions of ctypes and libffi around 300 of the
+    FMU's): the GIL stays held (as for a ``PyDLL`` function: the calls are short, and
+    releasing and taking it back costs about a tenth of such a call), and no restype is
+    set, so ctypes hands back the C ``int`` it returns as a Python int without looking up
+    a type's format (the base ``_CFuncPtr`` is the one ctypes' own function types have).
+    """
+
+    _flags_ = ctypes._FUNCFLAG_CDECL | ctypes._FUNCFLAG_PYTHONAPI
+
+
 def native_handle(fmu: FMU2Slave | FMU3Slave) -> tuple[ctypes.CDLL, int]:
     """The shared library and the instance pointer of an instantiated fmpy FMU object.
 
@@ -171,23 +185,55 @@ def native_handle(fmu: FMU2Slave | FMU3Slave) -> tuple[ctypes.CDLL, int]:
     return dll, int(instance.value if isinstance(instance, ctypes.c_void_p) else instance)
 
 
+def _prepared(args: tuple, keep=None) -> tuple:
+    """``args`` of a raw call as ctypes converts them, made once (same call, less work).
+
+    ctypes turns every ctypes object passed to a function without argtypes into a
+    parameter object, per call (an allocation, and for a number a lookup of its format);
+    a parameter object passed instead is used as it is. Arrays become ``byref`` (the
+    address of their buffer, which is how an array is passed: later writes to the buffer
+    are seen), numbers their ``from_param`` (their value now: for arguments that never
+    change, which every one but ``keep``, the shared communication point, is);
+    parameter objects (``byref``) and Python ints stay.
+    """
+    out = []
+    for a in args:
+        if a is keep:
+            out.append(a)
+        elif isinstance(a, ctypes.Array):
+            out.append(ctypes.byref(a))
+        elif isinstance(a, _NUMBERS):
+            out.append(type(a).from_param(a.value))
+        else:
+            out.append(a)
+    return tuple(out)
+
+
+#: the ctypes number types of raw calls' arguments (instance, counts, step size, flags)
+_NUMBERS = (ctypes.c_void_p, ctypes.c_size_t, ctypes.c_double, ctypes.c_bool, ctypes.c_int)
+
+
 class Port:
     """A fixed list of variables of one slave moved by one C call: ``port()`` -> FMI status.
 
     ``values`` is the ctypes buffer read or written; pass the same buffer to a get port of
     one slave and a set port of another to move values between them without copying.
-    Bind with :meth:`Slave.port`.
+    Bind with :meth:`Slave.port`. ``fn(*args)`` is the call with ctypes objects
+    (``(instance, refs, n, values[, n])``, what the native kernel reads);
+    ``fn(*prepared)`` is the same call with each argument already as ctypes converts it
+    (:func:`_prepared`), which hot loops use.
     """
 
-    __slots__ = ("slave", "names", "type", "direction", "values", "fn", "args")
+    __slots__ = ("slave", "names", "type", "direction", "values", "fn", "args", "prepared")
 
     def __init__(self, slave: "Slave", names: list[str], type_: str, direction: str, fn,
                  args: tuple, values):
         self.slave, self.names, self.type, self.direction = slave, names, type_, direction
         self.values, self.fn, self.args = values, fn, args
+        self.prepared = _prepared(args)
 
     def __call__(self) -> int:
-        return self.fn(*self.args)
+        return self.fn(*self.prepared)
 
     @property
     def array(self) -> np.ndarray:
@@ -203,18 +249,20 @@ class Stepper:
     ``out`` (FMI 3; None for FMI 2) holds what fmi3DoStep returned through its pointers:
     ``eventHandlingNeeded``, ``terminateSimulation``, ``earlyReturn``,
     ``lastSuccessfulTime``; :attr:`requested` is true when the FMU asked to stop.
+    ``args`` and ``prepared`` as for :class:`Port` (``time`` stays itself in both).
     """
 
-    __slots__ = ("slave", "step_size", "time", "fn", "args", "out")
+    __slots__ = ("slave", "step_size", "time", "fn", "args", "out", "prepared")
 
     def __init__(self, slave: "Slave", step_size: float, time: ctypes.c_double, fn, args,
                  out=None):
         self.slave, self.step_size, self.time, self.fn, self.args = \
             slave, step_size, time, fn, args
         self.out = out
+        self.prepared = _prepared(args, keep=time)
 
     def __call__(self) -> int:
-        return self.fn(*self.args)
+        return self.fn(*self.prepared)
 
     @property
     def requested(self) -> bool:
@@ -362,13 +410,11 @@ class Slave:
     def _raw(self, name: str):
         """The FMU's C function ``name`` and the instance pointer (see :func:`native_handle`).
 
-        A fresh ctypes function pointer without argtypes (callers pass ctypes objects),
-        so fmpy's own bindings of the same function keep their argtypes.
+        A fresh :class:`_RawFunction` (no argtypes: callers pass ctypes objects), so
+        fmpy's own bindings of the same function keep theirs.
         """
         dll, instance = native_handle(self._fmu)
-        fn = dll[name]
-        fn.argtypes = None
-        fn.restype = ctypes.c_int
+        fn = _RawFunction(ctypes.cast(dll[name], ctypes.c_void_p).value)
         return fn, ctypes.c_void_p(instance)
 
     def port(self, names: list[str], direction: str, values=None) -> Port:
@@ -409,7 +455,7 @@ class Slave:
         h = ctypes.c_double(step_size)
         if self.fmi_version == 2:
             fn, handle = self._raw("fmi2DoStep")
-            args = (handle, time, h, ctypes.c_int(1))
+            args = (handle, time, h, 1)     # fmi2Boolean is a C int: a Python int is one
         else:
             fn, handle = self._raw("fmi3DoStep")
             out = (ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double())

@@ -197,6 +197,7 @@ class Execution:
         self.kernel_reason: str | None = "not set up"
         #: the compiled schedule both loops run (after setup)
         self.plan: Plan | None = None
+        self._loop: tuple[list, list] | None = None   # (plan.ticks, its loop table)
         #: the system's parameters as checked at construction (what :meth:`reset` adds to)
         self.base_checked = self.checked
         #: the overrides of the last :meth:`reset` (``{component.variable: value}``)
@@ -423,7 +424,7 @@ class Execution:
         inputs = self.plan.scenario_inputs[i]
         inputs.values[:] = self.plan.scenario.at(
             self.tick + self.schedule.scenario_offset[i])[inputs.columns]
-        return inputs.port.fn(*inputs.port.args)
+        return inputs.port.fn(*inputs.port.prepared)
 
     def initialize(self) -> None:
         """Enter initialisation, exchange initial values in data-flow order, exit; observe tick 0.
@@ -531,6 +532,28 @@ class Execution:
         self.state, self.error = "failed", err
         return err
 
+    def _loop_table(self) -> list[tuple]:
+        """The plan's ticks as the Python loop runs them: ``(fn, args, call, watch)`` tuples.
+
+        ``args``: a port's or stepper's ``prepared`` arguments when the call's are its
+        ``args`` (the same call, converted once); ``watch``: a step whose stepper can ask
+        to end the simulation (FMI 3; an FMI 2 FMU asks through a Discard, which the
+        status check sees). Made again when ``plan.ticks`` is replaced.
+        """
+        ticks = self.plan.ticks
+        if self._loop is None or self._loop[0] is not ticks:
+            table = []
+            for calls in ticks:
+                row = []
+                for c in calls:
+                    bound = c.stepper if c.kind == "step" else c.port
+                    args = bound.prepared if bound is not None and c.args is bound.args \
+                        else c.args
+                    row.append((c.fn, args, c, c.kind == "step" and c.stepper.out is not None))
+                table.append(row)
+            self._loop = (ticks, table)
+        return self._loop[1]
+
     def do_step(self, steps: int = 1) -> float:
         """Advance ``steps`` base steps; returns the time reached, s (in the kernel if any)."""
         if self.state == "setup":
@@ -538,27 +561,25 @@ class Execution:
         if self.state != "initialized":
             raise RuntimeError(f"do_step() in state {self.state}"
                                + (f" (after: {self.error})" if self.error else ""))
-        plan = self.plan.ticks
-        period = len(plan)
         t, start, step = self.plan.time, self.start_ticks, self.step_ticks
-        observers = self.observers
-        n = self.tick
         try:
             if self.kernel is not None and self.kernel.covers(steps):
                 self.kernel.advance(steps)
                 return self.time
-            for n in range(self.tick, self.tick + steps):
+            table = self._loop_table()
+            period = len(table)
+            observers = [obs.observe for obs in self.observers]
+            for n in range(self.tick, self.tick + steps):    # self.tick is n at its start
                 t.value = (start + n * step) / NS_PER_S
-                self.tick = n
-                for call in plan[n % period]:
-                    status = call.fn(*call.args)
+                for fn, args, call, watch in table[n % period]:
+                    status = fn(*args)
                     if status > 1:
                         raise self.fail(call, status, n)
-                    if call.kind == "step" and call.stepper.requested:
+                    if watch and call.stepper.requested:
                         self.requested(call, status, n)
                 self.tick = n + 1
-                for obs in observers:
-                    obs.observe(n + 1)
+                for observe in observers:
+                    observe(n + 1)
                 if self.stop_request is not None and n + 1 >= self.stop_request.tick:
                     raise self.stop_at_request()
         except SlaveError as exc:

@@ -194,7 +194,7 @@ class Recorder(Observer):
             reads.append(Read(execution.decimations[comp], port, copy))
         reads.sort(key=lambda r: r.every)
         self.reads = reads
-        self._groups = [(r.every, r.port.fn, r.port.args,
+        self._groups = [(r.every, r.port.fn, r.port.prepared,
                          None if r.copy is None else (r.copy, r.port.array), r.port.slave)
                         for r in reads]
         self._inverse = np.argsort(np.array(order, dtype=int)) if order else np.zeros(0, int)

@@ -6,9 +6,11 @@
 scenario inputs, and ``ticks[n % period]``, the :class:`Call` list of tick n in order.
 Both loops consume the same plan: the Python loop of
 :meth:`stewartsim.master.execution.Execution.do_step` calls ``call.fn(*call.args)`` for
-each call; the native kernel (:mod:`stewartsim.master.kernel`) copies each call's C
-function, instance, value references and buffer into its own operation table and makes
-the same calls on the same buffers, which is why the two record the same bits.
+each call (with the port's or stepper's ``prepared`` arguments, the same ones converted
+once, when ``call.args`` are its ``args``); the native kernel
+(:mod:`stewartsim.master.kernel`) copies each call's C function, instance, value
+references and buffer into its own operation table and makes the same calls on the same
+buffers, which is why the two record the same bits.
 
 Links. The outputs a link moves are read by a get port into a buffer that the target's
 set port reads (no copy). Each link keeps its two newest samples in two slots (sample k
@@ -89,7 +91,8 @@ class Call:
         The call as error messages name it: ``doStep``, ``get [...]``, ``set [...]``,
         ``set (scenario)``.
     fn, args
-        What the Python loop calls.
+        What the Python loop calls (``args``: a port's or stepper's own ``args``, which
+        the loop passes as their ``prepared`` form).
     port : Port or None
         The port a get, set or scenario call moves values through.
     stepper : Stepper or None
