@@ -38,7 +38,7 @@ __all__ = ["Subcommand", "subcommand", "arg", "build_parser", "main", "COMMANDS"
            "progress_bar"]
 
 #: the subcommand modules, in the order of ``stewartsim --help``
-COMMANDS = ("build", "run", "reproduce", "diagnose", "tune", "rsps_report", "bench", "compare", "cueing", "sweep", "validate")
+COMMANDS = ("build", "run", "reproduce", "diagnose", "tune", "rsps_report", "bench", "compare", "cueing", "sweep", "validate", "record")
 
 
 @dataclass

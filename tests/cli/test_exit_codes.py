@@ -30,6 +30,7 @@ BAD_INPUT = {
     "cueing-report": (["--output", "README.md"], "README.md"),
     "validate": (["emps", "no_such_record.csv", "--parameters", "no_such_fit.ssv"],
                  "no_such"),
+    "record": (["tank", "--effect", "no_such_effect=1"], "no_such_effect"),
 }
 
 #: tests that show statuses 1 and 3 with real runs (file, test name)
