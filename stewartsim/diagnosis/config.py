@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Mapping
 
 from stewartsim.errors import InputError
 
-__all__ = ["DiagnosisConfig", "check_config", "SETTING_FIELDS", "config_from_settings"]
+__all__ = ["DiagnosisConfig", "check_config", "SETTING_FIELDS", "config_from_settings", "terms_config"]
 
 
 @dataclass(frozen=True)
@@ -165,3 +167,45 @@ def check_config(config: DiagnosisConfig) -> DiagnosisConfig:
         if not ok:
             raise InputError(f"diagnosis setting {name} must be {want}, got {getattr(c, name)!r}")
     return c
+
+
+def terms_config(table: Mapping, source: str = "[terms]") -> "TermsConfig":
+    """A :class:`~stewartsim.diagnosis.terms.TermsConfig` from the ``[terms]`` table of an effects file (keys: its fields).
+
+    Raises
+    ------
+    InputError
+        An unknown key, or a value of the wrong type or out of range, naming the key and `source`.
+
+    Examples
+    --------
+    >>> terms_config({"max_terms": 1, "pitch_range": [0.01, 0.2]}).pitch_range
+    (0.01, 0.2)
+    """
+    from dataclasses import fields
+
+    from stewartsim.diagnosis.terms import TermsConfig
+
+    kinds = {f.name: type(f.default) for f in fields(TermsConfig)}
+    extra = sorted(set(table) - set(kinds))
+    if extra:
+        raise InputError(f"{source}: unknown key(s) {', '.join(extra)}; allowed: {', '.join(kinds)}")
+    out = {}
+    for key, value in table.items():
+        kind = kinds[key]
+        if kind is tuple:
+            ok = (isinstance(value, list) and value and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                             and math.isfinite(x) and x > 0 for x in value)
+                  and (key != "pitch_range" or (len(value) == 2 and value[0] < value[1])))
+            if not ok:
+                raise InputError(f"{source}: {key} must be a list of positive numbers"
+                                 f"{' [shortest, longest]' if key == 'pitch_range' else ''}, got {value!r}")
+            out[key] = tuple(float(x) for x in value)
+            continue
+        number = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if not number or (kind is int and not float(value).is_integer()) or not math.isfinite(value) or value < 0 \
+                or (key == "pitch_ratio" and value <= 1):
+            raise InputError(f"{source}: {key} must be a{'n integer' if kind is int else ' number'} >= 0"
+                             f"{' (above 1)' if key == 'pitch_ratio' else ''}, got {value!r}")
+        out[key] = kind(value)
+    return TermsConfig(**out)

@@ -76,7 +76,7 @@ import numpy as np
 
 from stewartsim.data.residuals import rmse
 from stewartsim.diagnosis import acceptance, fitting, screening
-from stewartsim.diagnosis.config import DiagnosisConfig, config_from_settings
+from stewartsim.diagnosis.config import DiagnosisConfig, config_from_settings, terms_config
 from stewartsim.diagnosis.effects import Effect, EffectLibrary
 from stewartsim.diagnosis.engine import Engine, Evaluation, Model
 from stewartsim.diagnosis.extension import StudyExtension
@@ -121,7 +121,8 @@ def diagnose(simulator: Simulator, measured: Mapping[str, np.ndarray], library: 
         1 runs everything here.
     terms : TermsConfig, optional
         The data-driven step (:mod:`~stewartsim.diagnosis.terms`) run on what is left
-        unexplained; ``TermsConfig(max_terms=0)`` turns it off.
+        unexplained; ``TermsConfig(max_terms=0)`` turns it off. Default: the library's
+        ``[terms]`` table (:func:`~stewartsim.diagnosis.config.terms_config`), else the defaults.
 
     Returns
     -------
@@ -134,6 +135,8 @@ def diagnose(simulator: Simulator, measured: Mapping[str, np.ndarray], library: 
         cfg = config_from_settings(library.settings, dt=dt)
     else:
         cfg = config
+    if terms is None and library.settings.get("terms") is not None:  # the effects file's [terms] table
+        terms = terms_config(library.settings["terms"], f"{library.source}, [terms]")
     eng = Engine(simulator, measured, library, cfg, time, inputs or {}, progress, workers)
     eng.units = dict(units or {})
     try:
@@ -254,16 +257,14 @@ def _stop_reason(eng: Engine, current: Evaluation, rounds: list) -> str:
 def _to_fit(eng: Engine, ranked: list[Candidate], perp: dict) -> list[Candidate]:
     """The best-ranked candidates to fit; of a group the record cannot tell apart, the one listed first."""
     cfg = eng.cfg
-    best = ranked[0].explained
+    alternatives = getattr(eng, "alternatives", {})  # look-alike -> the sparse screening's pick
+    main = [c for c in ranked if c.effect not in alternatives]
+    best = (main or ranked)[0].explained
     order = {e.name: k for k, e in enumerate(eng.lib)}
     to_fit: list[Candidate] = []
     done: set[str] = set()
-    for c in ranked:
-        if c.effect in done:
-            continue
-        if len(to_fit) >= cfg.n_fit or c.explained < max(cfg.min_screen, cfg.fit_ratio * best):
-            c.status = "not fitted (screens too low)"
-            continue
+
+    def take(c):
         group = [x for x in ranked if x.effect not in done
                  and (x is c or screening.equivalent(eng, x.effect, c.effect, perp))]
         rep = min(group, key=lambda x: order[x.effect])
@@ -271,7 +272,26 @@ def _to_fit(eng: Engine, ranked: list[Candidate], perp: dict) -> list[Candidate]
             done.add(x.effect)
             if x is not rep:
                 x.status = f"not fitted: indistinguishable from {rep.effect} in this record"
+                eng.notes.append(f"{rep.effect} and {x.effect} cannot be told apart on this record (R^2 of their "
+                                 f"sensitivities above {cfg.collinear:g}); {rep.effect} is fitted, a result naming it "
+                                 f"may be {x.effect}")
         to_fit.append(rep)
+
+    for c in main:
+        if c.effect in done:
+            continue
+        if len(to_fit) >= cfg.n_fit or c.explained < max(cfg.min_screen, cfg.fit_ratio * best):
+            c.status = "not fitted (screens too low)"
+            continue
+        take(c)
+    fitted = set(done)
+    for c in ranked:  # the look-alikes of what is fitted, beside it (not counted in n_fit)
+        if c.effect in done:
+            continue
+        if alternatives.get(c.effect) in fitted:
+            take(c)
+        else:
+            c.status = "not fitted (screens too low)"
     return to_fit
 
 
@@ -321,11 +341,35 @@ def _fit_candidates(eng: Engine, current: Evaluation, to_fit: list[Candidate]):
             for other in passing:
                 if other is not chosen:
                     other[0].status = f"passes, but {chosen[0].effect} lowers the BIC more"
+            _name_look_alikes(eng, chosen, results)
             for x in to_fit:
                 if library[x.effect].tier > tier:
                     x.status = f"not fitted: the basic effect {chosen[0].effect} (tier {tier}) goes first"
             return chosen
     return None
+
+
+#: two look-alikes whose fitted BICs are closer than this cannot be told apart on the record
+BIC_TIE = 10.0
+
+
+def _name_look_alikes(eng: Engine, chosen: tuple, results: list[tuple]) -> None:
+    """Say what the closed-loop fit made of the look-alikes of the linear screening: told apart
+    (the chosen one's BIC lower by at least :data:`BIC_TIE`) or not (a result naming it may be the other)."""
+    alternatives = getattr(eng, "alternatives", {})
+    a = chosen[0].effect
+    for c, _, tests in results:
+        b = c.effect
+        if c is chosen[0] or not (alternatives.get(b) == a or alternatives.get(a) == b
+                                  or (alternatives.get(a) is not None and alternatives.get(a) == alternatives.get(b))):
+            continue
+        gap = tests["delta_bic"] - chosen[2]["delta_bic"]
+        if not tests["reasons"] and gap < BIC_TIE:
+            eng.notes.append(f"{a} and {b} cannot be told apart on this record: both pass, their BICs are "
+                             f"{gap:.3g} apart (< {BIC_TIE:g}); {a} is taken, a result naming it may be {b}")
+        else:
+            eng.notes.append(f"{a} and {b} look alike to the linear screening, but the closed-loop fit tells "
+                             f"them apart: {a} lowers the BIC by {gap:.3g} more")
 
 
 def _support(eng: Engine, ranked: list[Candidate]) -> list[Candidate]:

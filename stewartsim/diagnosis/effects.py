@@ -42,6 +42,10 @@ table binds each role to an instance of the system::
     legs = [1, 2, 3]                     # optional: only these elements of array parameters
     exclude = ["*deadzone*"]             # optional: glob patterns of candidate names left out
 
+    [terms]                              # optional: the data-driven step (diagnosis.terms.TermsConfig)
+    max_terms = 2                        # 0 turns it off
+    pitch_range = [0.01, 0.3]            # shortest, longest pitch as fractions of the travel
+
     [[calibrate]]                        # nominal parameters re-fitted with every candidate
     parameter = "servo.axis.mass"
     relative_bounds = [-0.5, 0.5]
@@ -334,7 +338,8 @@ class EffectLibrary:
     effects : tuple of Effect
     calibrations : tuple of Calibration
     settings : dict
-        The ``[diagnosis]`` table (``train_fraction``, ``position``, ``velocity``, ...).
+        The ``[diagnosis]`` table (``train_fraction``, ``position``, ``velocity``, ...), and the
+        ``[terms]`` table under ``"terms"`` (the data-driven step's settings).
     source : str
     """
 
@@ -614,10 +619,10 @@ def _marked(doc: Mapping, source: str, system_dir: Path | None) -> list[Effect]:
 
 
 def _library_from_doc(doc: Mapping, source: str, system_dir: Path | None = None) -> EffectLibrary:
-    extra = set(doc) - {"effect", "calibrate", "diagnosis", "instances", "candidates"}
+    extra = set(doc) - {"effect", "calibrate", "diagnosis", "instances", "candidates", "terms"}
     if extra:
         raise InputError(f"{source}: unknown table(s) {', '.join(sorted(extra))}; allowed: diagnosis, instances, "
-                         f"candidates, calibrate, effect")
+                         f"candidates, calibrate, effect, terms")
     entries = doc.get("effect", [])
     marked = _marked(doc, source, system_dir)
     if not isinstance(entries, list) or not (entries or marked):
@@ -647,7 +652,15 @@ def _library_from_doc(doc: Mapping, source: str, system_dir: Path | None = None)
     if extra:
         raise InputError(f"{source}, [diagnosis]: unknown key(s) {', '.join(sorted(extra))}; allowed: "
                          f"{', '.join(sorted(_SETTINGS))}")
-    return EffectLibrary(tuple(effects), tuple(cals), dict(settings), source)
+    settings = dict(settings)
+    if "terms" in doc:  # the data-driven step's settings (stewartsim.diagnosis.terms.TermsConfig), checked now
+        from stewartsim.diagnosis.config import terms_config
+
+        if not isinstance(doc["terms"], Mapping):
+            raise InputError(f"{source}: [terms] must be a table, got {doc['terms']!r}")
+        terms_config(doc["terms"], f"{source}, [terms]")
+        settings["terms"] = dict(doc["terms"])
+    return EffectLibrary(tuple(effects), tuple(cals), settings, source)
 
 
 def load_effects(path: str | Path) -> EffectLibrary:

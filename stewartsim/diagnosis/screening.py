@@ -68,6 +68,7 @@ def screen(eng: Engine, ev: Evaluation) -> tuple[list[Candidate], dict]:
     """
     r0 = eng.train_vec(ev.outputs)
     eng.sparse_support = []  # set again by a sparse selection of this round
+    eng.alternatives = {}  # look-alikes fitted beside the picks (selection.select)
     base_slots = eng.cal_slots()
     for name in ev.model.effects:
         base_slots += eng.effect_slots(name, fixed_discrete=True)

@@ -12,8 +12,10 @@ sensitivities projected out: :func:`stewartsim.diagnosis.screening.screen`):
    ones before left; a candidate's score is the residual energy its atoms took (a fraction
    of the residual's), and only candidates with a picked atom go on to the closed-loop fit;
 2. **look-alikes**: a candidate whose column has ``|cosine| > group_cosine`` with a picked one
-   cannot be told apart from it on this record (base vs platform joint angle of one leg);
-   the pair is named in the notes and only the picked one is fitted;
+   cannot be told apart from it by the linear screening (base vs platform joint angle of one
+   leg, Coulomb friction vs backlash); the pair is named in the notes and the look-alike is
+   fitted beside the pick as its alternative (``eng.alternatives``), so the closed-loop fit
+   and the BIC decide between them;
 3. **velocity-sign tie-break** (:func:`reversal_evidence`): a candidate whose evidence is
    "velocity_sign" (Coulomb friction, backlash) leaves a *step* in the residual at each
    velocity reversal; one whose evidence is "lag" (a delay) a residual that passes smoothly
@@ -254,16 +256,20 @@ def select(eng: Engine, ev: Evaluation, cands: list[Candidate], perp: Mapping[st
             if other == lead or other in gain or other in grouped:
                 continue
             grouped[other] = lead
-            by[other].status = (f"not fitted: cannot be told apart from {lead} on this record "
+            by[other].status = (f"not fitted: looks like {lead} to the linear screening "
                                 f"(cosine {cos:+.3f} of their sensitivities)")
-            pair = f"{lead} and {other} cannot be told apart on this record"
+            pair = f"{lead} and {other} look alike to the linear screening"
             if not any(n.startswith(pair) for n in eng.notes):
-                eng.notes.append(f"{pair} (cosine {cos:+.3f} of their sensitivities); {lead} is fitted, a "
-                                 f"result naming it may be {other}")
+                eng.notes.append(f"{pair} (cosine {cos:+.3f} of their sensitivities): the closed-loop fit of "
+                                 f"both decides")
     for n in names:
         if n not in gain and n not in grouped:
             by[n].status = f"not selected by the sparse screening (OMP over {X.shape[1]} columns)"
     _tie_break(eng, ev, [by[n] for n in names], shortlist, r)
+    # a look-alike is fitted beside its pick (the closed-loop fit, not the linear column, tells them
+    # apart: a backlash beside a Coulomb friction, an offset the pick reaches only at its bound)
+    eng.alternatives = {o: lead for o, lead in grouped.items() if lead in shortlist}
+    shortlist.update(eng.alternatives)
     for n in names:
         if n in shortlist:
             by[n].status = "screened"

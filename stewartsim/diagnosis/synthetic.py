@@ -57,6 +57,10 @@ __all__ = [
     "reference_ripple",
     "check_effects",
     "generate",
+    "effect_kinds",
+    "draw_magnitude",
+    "draw_case",
+    "visibility",
 ]
 
 
@@ -381,3 +385,70 @@ def generate(make_simulator: Callable[[dict], object], library: EffectLibrary, e
                            truth=truth, overrides=overrides, clean=clean,
                            description=description or f"synthetic record ({what}), seed {seed}", seed=seed,
                            excitations=list(excitations))
+
+
+def effect_kinds(library: EffectLibrary) -> dict[str, list[str]]:
+    """The library's candidates grouped by kind: ``{kind: [names]}``.
+
+    A kind is what one effect mark gives: the candidate moving every leg (``backlash``) and
+    the per-leg ones (``backlash_1`` ... ``backlash_6``), or a scalar alone
+    (``screw_lead``). Per-leg names are those that end in ``_<leg>`` after a name that is a
+    kind of its own or that several legs share.
+    """
+    names = list(library.names)
+    stems: dict[str, list[str]] = {}
+    for n in names:
+        stem, _, leg = n.rpartition("_")
+        if stem and leg.isdigit():
+            stems.setdefault(stem, []).append(n)
+    kinds: dict[str, list[str]] = {}
+    for n in names:
+        stem, _, leg = n.rpartition("_")
+        if stem and leg.isdigit() and (stem in names or len(stems[stem]) > 1):
+            kinds.setdefault(stem, []).append(n)
+        else:
+            kinds.setdefault(n, []).insert(0, n)
+    return kinds
+
+
+def draw_magnitude(effect, rng: np.random.Generator, span: tuple[float, float] = (3.0, 10.0)) -> float:
+    """A random magnitude of `effect`, SI: log-uniform in `span` times its declared step.
+
+    The sign is random where the bounds allow both; the draw is capped at 0.8 of the bound on
+    its side and rounded to whole multiples of the effect's resolution. The rule is the same
+    for every effect (its scale is the step its mark declares), so no case is chosen by hand.
+    """
+    lo, hi = effect.bounds
+    signs = [s for s, b in ((1.0, hi), (-1.0, lo)) if s * b > 0]
+    sign = float(rng.choice(signs))
+    m = effect.step * math.exp(rng.uniform(math.log(span[0]), math.log(span[1])))
+    m = min(m, 0.8 * abs(hi if sign > 0 else lo))
+    if effect.resolution > 0:
+        m = max(1, round(m / effect.resolution)) * effect.resolution
+    return sign * m
+
+
+def draw_case(library: EffectLibrary, kinds: Sequence[str], rng: np.random.Generator) -> dict[str, float]:
+    """Hidden effects for a record: for each kind one candidate (every leg or one leg, drawn)
+    with a magnitude from :func:`draw_magnitude`; a candidate's required effects come too."""
+    groups = effect_kinds(library)
+    out: dict[str, float] = {}
+    for k in kinds:
+        name = str(rng.choice(groups[k]))
+        out[name] = draw_magnitude(library[name], rng)
+        for r in library[name].requires:
+            out.setdefault(r, abs(draw_magnitude(library[r], rng)))
+    return out
+
+
+def visibility(rec: SyntheticRecord, clean: Mapping[str, np.ndarray]) -> float:
+    """How far the hidden effects move the recorded signals: the largest over the output
+    channels of RMS(with effects - without) / the channel's noise floor (white noise and the
+    quantisation step, sqrt(sigma^2 + q^2/12)), both noise-free runs of the same command."""
+    ratios = []
+    for c in rec.outputs:
+        floor = math.sqrt(c.noise.sigma ** 2 + c.noise.resolution ** 2 / 12.0)
+        d = np.asarray(rec.clean[c.variable]) - np.asarray(clean[c.variable])
+        rms = float(np.sqrt(np.mean(d ** 2)))
+        ratios.append(rms / floor if floor > 0 else math.inf if rms > 0 else 0.0)
+    return max(ratios, default=0.0)

@@ -57,7 +57,8 @@ def test_coulomb_in_the_tank_servos_is_not_a_delay(case, require_fmus):
     """Two random draws, 3 s records, the look-alikes of Coulomb friction, one effect to add, sparse screening."""
     require_fmus(*FMUS)
     fc, seed = draw("ci", case)
-    d = coulomb_case(fc, seed, duration=3.0, names=["delay", "coulomb", "backlash", "leg_scale_error", "screw_lead"],
+    d = coulomb_case(fc, seed, duration=3.0, names=["delay", "controller_delay", "coulomb", "backlash",
+                                                    "gain_error", "screw_lead"],
                      config=DiagnosisConfig(max_effects=1, sparse_above=0, n_fit=2))
     check(d, fc)
 
@@ -69,3 +70,25 @@ def test_coulomb_is_never_a_delay_with_the_whole_library(case, excitation, requi
     require_fmus(*FMUS)
     fc, seed = draw("slow", case, excitation)
     check(coulomb_case(fc, seed, duration=6.0, excitation=excitation), fc)
+
+
+def test_backlash_beside_its_coulomb_look_alike_is_told_apart_by_the_fit(require_fmus):
+    """Backlash on one leg screens like Coulomb friction on it (|cosine| > 0.98): the look-alike
+    is fitted beside the pick, and the closed-loop fit names the backlash (issue 15)."""
+    from stewartsim.diagnosis.simulator import FmuSimulator
+    from stewartsim.studies.tank.synthetic import MULTI_AXIS, TANK_CHANNELS, tank_record
+
+    require_fmus(*FMUS)
+    rng = np.random.default_rng([MASTER, zlib.crc32(b"backlash-coulomb")])
+    leg, width, seed = int(rng.integers(1, 7)), float(rng.uniform(1e-4, 3e-4)), int(rng.integers(0, 2 ** 31))
+    lib = library_for_system(TANK)
+    lib = lib.select([f"coulomb_{leg}", f"backlash_{leg}", f"delay_{leg}", f"offset_{leg}", f"offset_position_{leg}",
+                      "screw_lead", "gain_error"])
+    rec = tank_record({f"backlash_{leg}": width}, duration=3.0, seed=seed, excitation=MULTI_AXIS, library=lib)
+    sim = FmuSimulator(TANK, rec.input_values(), [c.variable for c in TANK_CHANNELS["outputs"]], time=rec.time)
+    d = diagnose(sim, rec.measured(), lib, time=rec.time, config=DiagnosisConfig(max_effects=1, sparse_above=0),
+                 inputs={"yaw": rec.input_values()["ik.pose.yaw"]}, workers=2)
+    where = f"STEWARTSIM_SWEEP_SEED={MASTER}: backlash {width:.4g} m on leg {leg}: named {d.effects}; {d.notes}"
+    assert d.effects == [f"backlash_{leg}"], where
+    assert abs(d.estimate(f"backlash_{leg}")[0] - width) <= 0.10 * width, where
+    assert any(f"backlash_{leg}" in n and f"coulomb_{leg}" in n and "tells them apart" in n for n in d.notes), where

@@ -3,20 +3,25 @@
 The records come from stewartsim.studies.tank.synthetic.tank_record: the paper's yaw sine replayed through
 systems/tank_measured with effects on that its nominal description does not declare (the
 nominal model knows no screw coupling, Da = 0), with encoder quantisation and tracker noise.
-One case runs in CI; every effect of the tank library alone and five pairs are the slow sweep
-(`make test-slow`).
+The library here is the narrowed one of tests/diagnosis/tank_templates.toml (nine templates,
+per-leg vectors); the system's own library, every effect its FMUs mark, is swept in
+tests/diagnosis/test_generator_sweep.py. One case runs in CI; every effect of the narrowed
+library alone and five pairs are the slow sweep (`make test-slow`).
 """
+
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from stewartsim.diagnosis.diagnose import diagnose
-from stewartsim.diagnosis.effects import library_for_system
+from stewartsim.diagnosis.effects import load_effects
 from stewartsim.diagnosis.simulator import FmuSimulator
 from stewartsim.paths import SYSTEMS
 from stewartsim.studies.tank.synthetic import MULTI_AXIS, TANK_CHANNELS, tank_record
 
 RIG = SYSTEMS / "tank_measured"
+TEMPLATES = load_effects(Path(__file__).with_name("tank_templates.toml"))
 
 
 @pytest.fixture
@@ -27,10 +32,10 @@ def tank_fmus(require_fmus):
 
 
 def run(effects, seed=0, duration=4.0, excitation=None):
-    rec = tank_record(effects, duration=duration, seed=seed, excitation=excitation)
+    rec = tank_record(effects, duration=duration, seed=seed, excitation=excitation, library=TEMPLATES)
     outputs = [c.variable for c in TANK_CHANNELS["outputs"]]
     sim = FmuSimulator(RIG, rec.input_values(), outputs, time=rec.time)
-    d = diagnose(sim, rec.measured(), library_for_system(RIG), time=rec.time,
+    d = diagnose(sim, rec.measured(), TEMPLATES, time=rec.time,
                  inputs={"yaw": rec.input_values()["ik.pose.yaw"]})
     return rec, d
 

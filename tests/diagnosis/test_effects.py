@@ -2,6 +2,8 @@
 
 import math
 
+from pathlib import Path
+
 import pytest
 
 from stewartsim.diagnosis.effects import RELATIVE, effect_from_spec, library_for_system, load_effects, load_templates
@@ -95,14 +97,36 @@ def test_emps_library_names_only_parameters_the_servo_has(fmu_parameters):
                                      "deadzone_drive", "delay", "gain_error"}
 
 
-@pytest.mark.parametrize("system", ["tank_simulator", "tank_measured"])
-def test_tank_libraries_name_parameters_of_their_fmus(system, fmu_parameters):
+TEMPLATES = Path(__file__).with_name("tank_templates.toml")  # tank_measured's former nine templates
+
+
+@pytest.mark.parametrize("source", ["tank_simulator", "templates"])
+def test_tank_libraries_name_parameters_of_their_fmus(source, fmu_parameters):
     have = {"servo": fmu_parameters("ActuatorServo"), "fk": fmu_parameters("ForwardKinematics")}
-    lib = library_for_system(SYSTEMS / system)
+    lib = library_for_system(SYSTEMS / source) if source != "templates" else load_effects(TEMPLATES)
     for p in lib.parameters:
         inst, var = p.split(".", 1)
         assert var in have[inst], p
     assert {"screw_lead", "lead_scale_error", "leg_length_offset", "base_joint_angle_error"} <= set(lib.names)
+
+
+def test_tank_measured_takes_every_mark_of_its_fmus(fmu_parameters):
+    """Its library is what the FMUs express: every parameter is one of its instance's FMU, every
+    kind of mark is there (shared and per leg), and only the drive dead zone is left out."""
+    have = {"servo": fmu_parameters("ActuatorServo"), "fk": fmu_parameters("ForwardKinematics"),
+            "controller": fmu_parameters("MotionController")}
+    lib = library_for_system(SYSTEMS / "tank_measured")
+    for p in lib.parameters:
+        inst, var = p.split(".", 1)
+        assert var in have[inst], p
+    names = set(lib.names)
+    assert {"screw_lead", "quantisation", "controller_delay", "coulomb", "coulomb_3", "coulomb_asymmetry_3",
+            "backlash", "backlash_6", "offset_position_2", "leg_length_offset_4", "screw_lead_error_1",
+            "base_joint_height_error_5", "platform_joint_radius_error_2"} <= names
+    assert not [n for n in names if n.startswith("deadzone_drive")] and len(lib) == 119
+    assert lib["backlash_6"].parameters == ["servo.backlash[6].width"]
+    assert sorted(lib["coulomb"].parameters) == sorted(f"servo.coulomb[{i}].{d}" for i in range(1, 7)
+                                                   for d in ("positive", "negative"))
 
 
 @pytest.mark.parametrize("system", DIAGNOSED)
@@ -114,8 +138,8 @@ def test_every_diagnosed_system_has_its_own_library(system):
 def test_the_tank_libraries_are_the_former_builtin_one():
     # the numbers of a tank diagnosis stay those of the library that was Python data before:
     # the same seven effects, legs, steps and bounds (regression of the move into TOML)
-    a, b = tank(), library_for_system(SYSTEMS / "tank_measured")
-    # tank_measured adds the servos' Coulomb friction and backlash (issue 15: Coulomb is not a delay)
+    a, b = tank(), load_effects(TEMPLATES)
+    # tank_measured's templates added the servos' Coulomb friction and backlash (issue 15: Coulomb is not a delay)
     assert a.effects == b.effects[:7] and a.calibrations == b.calibrations == ()
     assert b.names[7:] == ["coulomb", "backlash"]
     assert b["coulomb"].parameters == [f"servo.coulomb[{i}].{d}" for d in ("positive", "negative") for i in range(1, 7)]

@@ -2,12 +2,23 @@
 
 Not tuned to fixed cases: every run draws its magnitudes, legs and noise seeds from a master
 seed, which is random unless ``STEWARTSIM_SWEEP_SEED`` fixes it (a failure prints the seed
-to reproduce it). An effect counts as found when the diagnosis names exactly the hidden
-effects, each within 10 % (per-leg effects: every component within 10 % of the largest), and a
-clean record adds nothing. The CI subset runs the EMPS numpy reference model (seconds); the
-full sweep (every effect alone and every pair on EMPS, and every tank effect alone and paired
-through the FMUs) is marked slow. Coulomb friction in the tank servos must never come out as a
-delay (issue 15).
+to reproduce it).
+
+* EMPS (the numpy reference model, seconds a case): an effect counts as found when the
+  diagnosis names exactly the hidden effects, each within 10 %; a clean record adds nothing.
+* The tank (through the FMUs): the library is every effect its FMUs mark
+  (systems/tank_measured/effects.toml, ``[candidates] marked = true``), and so are the
+  hidden effects: every kind of mark alone (the candidate moving every leg or one leg, drawn)
+  and as many random pairs of kinds, with magnitudes from
+  :func:`stewartsim.diagnosis.synthetic.draw_magnitude` (3 to 10 times the step the mark
+  declares, the same rule for every effect). The check is :func:`found_marked`: named within
+  10 %, or a named effect the report says this record cannot tell from the hidden one; an
+  effect the record does not show (below :data:`VISIBLE` noise floors) must not be named
+  as something else.
+
+CI runs a random EMPS single, pair and clean record, and the same for the tank; the full
+sweeps are marked slow (`make test-slow`, or ``STEWARTSIM_SWEEP_SEED=<seed> .venv/bin/python
+-m pytest -m slow tests/diagnosis/test_generator_sweep.py -s`` to print each case).
 """
 
 import itertools
@@ -20,6 +31,8 @@ import pytest
 
 from stewartsim.diagnosis.diagnose import diagnose
 from stewartsim.diagnosis.effects import EffectLibrary, library_for_system
+from stewartsim.diagnosis.synthetic import draw_case, effect_kinds, visibility
+from stewartsim.errors import InputError
 from stewartsim.paths import SYSTEMS
 from stewartsim.studies.emps.diagnosis import EmpsNumpySimulator
 from stewartsim.studies.emps.synthetic import EMPS_NOMINAL, emps_record
@@ -45,23 +58,6 @@ EMPS_DRAW = {"offset": lambda r: signed(r, 3.0, 10.0), "coulomb": lambda r: floa
              "gain_error": lambda r: signed(r, 0.05, 0.15)}
 
 
-def one_leg(rng, lo, hi):
-    v = [0.0] * 6
-    v[int(rng.integers(0, 6))] = signed(rng, lo, hi)
-    return v
-
-
-#: tank effect -> random magnitude (SI)
-TANK_DRAW = {"screw_lead": lambda r: float(r.uniform(0.01, 0.025)),
-             "leg_length_offset": lambda r: one_leg(r, 5e-4, 1.5e-3),
-             "leg_scale_error": lambda r: signed(r, 0.005, 0.015),
-             "delay": lambda r: 1e-3 * int(r.integers(2, 6)),
-             "base_joint_angle_error": lambda r: one_leg(r, 3e-3, 8e-3),
-             "platform_joint_angle_error": lambda r: one_leg(r, 3e-3, 8e-3),
-             "coulomb": lambda r: float(r.uniform(50.0, 300.0)),
-             "backlash": lambda r: float(r.uniform(1e-4, 5e-4))}
-
-
 def found(d, expected, tol=0.10) -> str:
     """"" when `d` names exactly `expected` within `tol`, else what went wrong."""
     if sorted(d.effects) != sorted(expected):
@@ -78,17 +74,6 @@ def emps_case(effects, seed):
     qg = rec.input_values()["controller.setpoint[1]"]
     sim = EmpsNumpySimulator(qg, EMPS_NOMINAL, q0=float(qg[0]))
     return diagnose(sim, rec.measured(), EMPS_KNOWN, time=rec.time, inputs={"qg": qg})
-
-
-def tank_case(effects, seed, excitation=True):
-    from stewartsim.diagnosis.simulator import FmuSimulator
-    from stewartsim.studies.tank.synthetic import MULTI_AXIS, TANK_CHANNELS, tank_record
-
-    rec = tank_record(effects, duration=6.0, seed=seed, excitation=MULTI_AXIS if excitation else None)
-    outputs = [c.variable for c in TANK_CHANNELS["outputs"]]
-    sim = FmuSimulator(TANK, rec.input_values(), outputs, time=rec.time)
-    return diagnose(sim, rec.measured(), library_for_system(TANK), time=rec.time,
-                    inputs={"yaw": rec.input_values()["ik.pose.yaw"]}, workers=2)
 
 
 def draw(table, names, key):
@@ -125,26 +110,139 @@ def test_sweep_emps_every_effect_and_pair(names):
     assert not why, f"STEWARTSIM_SWEEP_SEED={MASTER}: {effects} seed {seed}: {why}"
 
 
-TANK_NAMES = list(TANK_DRAW)
-TANK_PAIRS = [p for p in itertools.combinations(TANK_NAMES, 2)
-              if set(p) not in ({"screw_lead", "leg_scale_error"},)]  # not pairs a yaw-only sine cannot tell apart
+# ---- the tank: every effect its FMUs mark (systems/tank_measured/effects.toml) -------------
+
+#: a hidden effect that moves no recorded signal by this many noise floors (RMS) is not in the record
+VISIBLE = 3.0
+
+
+def tank_library():
+    try:
+        return library_for_system(TANK)
+    except InputError as exc:  # FMUs not built: the parametrisation below still collects
+        return exc
+
+
+TANK_LIB = tank_library()
+TANK_KINDS = list(effect_kinds(TANK_LIB)) if not isinstance(TANK_LIB, Exception) else ["(no library)"]
+_pairs = list(itertools.combinations(TANK_KINDS, 2))
+_order = rng_for("tank-pairs").permutation(len(_pairs))
+#: as many random pairs of kinds as there are kinds (a new draw for every master seed)
+TANK_PAIRS = [_pairs[k] for k in _order[:len(TANK_KINDS)]]
+#: kinds a closed-loop fit cannot name by magnitude (the xfail says why); still run, and counted
+NOT_IDENTIFIABLE = {
+    "quantisation": "the controller's quantisation step: the staircase it leaves in the command moves faster "
+                    "than the servo follows, so the record keeps only a noise-like residual whose fit cost has "
+                    "no slope towards the step (NOTES.md)"}
+
+
+def tank_case(hidden, seed, library):
+    from stewartsim.diagnosis.simulator import FmuSimulator
+    from stewartsim.studies.tank.synthetic import MULTI_AXIS, TANK_CHANNELS, tank_record
+
+    rec = tank_record(hidden, duration=6.0, seed=seed, excitation=MULTI_AXIS, library=library)
+    outputs = [c.variable for c in TANK_CHANNELS["outputs"]]
+    sim = FmuSimulator(TANK, rec.input_values(), outputs, time=rec.time, reuse=True)
+    d = diagnose(sim, rec.measured(), library, time=rec.time, inputs={"yaw": rec.input_values()["ik.pose.yaw"]},
+                 workers=2)
+    return rec, d
+
+
+def look_alikes(d) -> set[frozenset]:
+    """The pairs the diagnosis says the record cannot tell apart."""
+    out = set()
+    for note in d.notes:
+        words = note.split(" cannot be told apart on this record")
+        if len(words) > 1 and " and " in words[0]:
+            a, b = words[0].split(" and ", 1)
+            out.add(frozenset((a.strip(), b.strip())))
+    return out
+
+
+def found_marked(d, hidden, visibility, tol=0.10) -> str:
+    """"" when the diagnosis accounts for `hidden`, else what went wrong.
+
+    A hidden effect is accounted for when it is named within `tol`, or when a named effect is
+    one the report says this record cannot tell it from (then the magnitude is in the other
+    effect's units and only the fit is checked: nothing left unexplained). Nothing else may be
+    named. A hidden effect below :data:`VISIBLE` noise floors is not in the record: then only
+    naming something else fails.
+    """
+    named, alike = set(d.effects), look_alikes(d)
+    if visibility < VISIBLE:
+        extra = named - set(hidden)
+        return f"named {sorted(extra)} for an effect the record does not show" if extra else ""
+    stand_in = {h: [n for n in named if frozenset((h, n)) in alike] for h in hidden}
+    missing = [h for h in hidden if h not in named and not stand_in[h]]
+    extra = [n for n in named if n not in hidden and not any(n in v for v in stand_in.values())]
+    if missing or extra:
+        return f"named {sorted(named)}, hidden {sorted(hidden)} ({d.stop_reason})"
+    for h, value in hidden.items():
+        if h in named:
+            est = float(np.atleast_1d(d.estimate(h))[0])
+            if abs(est - value) > tol * abs(value):
+                return f"{h}: {est:.6g} for {value:.6g}"
+    if any(h not in named for h in hidden) and d.unexplained:
+        return f"named a look-alike, but left {[u.signal for u in d.unexplained]} unexplained"
+    return ""
+
+
+@pytest.fixture(scope="module")
+def clean_command():
+    """The noise-free record without effects, for each case's visibility."""
+    from stewartsim.studies.tank.synthetic import MULTI_AXIS, tank_record
+
+    return tank_record({}, duration=6.0, seed=0, noise=False, excitation=MULTI_AXIS, library=TANK_LIB).clean
+
+
+def tank_marked_case(kinds, key, clean):
+    if isinstance(TANK_LIB, Exception):
+        pytest.fail(f"no tank library: {TANK_LIB}")
+    rng = rng_for("tank", *key)
+    hidden = draw_case(TANK_LIB, kinds, rng)
+    rec, d = tank_case(hidden, int(rng.integers(0, 2 ** 31)), TANK_LIB)
+    vis = visibility(rec, clean)
+    why = found_marked(d, hidden, vis)
+    print(f"sweep {'+'.join(kinds)}: hidden {hidden}, visibility {vis:.3g}, named "
+          f"{ {n: d.estimate(n) for n in d.effects} } -> {'ok' if not why else why}")
+    return why, hidden
+
+
+def _marks(kinds):
+    bad = [k for k in kinds if k in NOT_IDENTIFIABLE]
+    return [pytest.mark.xfail(reason=NOT_IDENTIFIABLE[bad[0]], strict=False)] if bad else []
+
+
+def test_ci_subset_random_tank_marked_effect_alone_pair_and_clean(require_fmus, clean_command):
+    """A random kind alone, a random pair and a clean record, the whole marked library offered."""
+    require_fmus("InverseKinematics", "CouplingCompensator", "MotionController", "ActuatorServo", "ForwardKinematics")
+    rng = rng_for("tank-ci")
+    ok = [k for k in TANK_KINDS if k not in NOT_IDENTIFIABLE]
+    single = (ok[int(rng.integers(len(ok)))],)
+    pairs = [p for p in TANK_PAIRS if not set(p) & set(NOT_IDENTIFIABLE)]
+    pair = pairs[int(rng.integers(len(pairs)))]
+    failures = []
+    for kinds in (single, pair):
+        why, hidden = tank_marked_case(kinds, ("ci",) + kinds, clean_command)
+        if why:
+            failures.append(f"{hidden}: {why}")
+    _, d = tank_case({}, int(rng.integers(0, 2 ** 31)), TANK_LIB)
+    if d.effects:
+        failures.append(f"clean record: added {d.effects}")
+    assert not failures, f"STEWARTSIM_SWEEP_SEED={MASTER}: " + "; ".join(failures)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("names", [(n,) for n in TANK_NAMES] + TANK_PAIRS[::3], ids="+".join)
-def test_sweep_tank_every_effect_alone_and_pairs(names, require_fmus):
+@pytest.mark.parametrize("kinds", [pytest.param((k,), marks=_marks([k])) for k in TANK_KINDS]
+                         + [pytest.param(p, marks=_marks(p)) for p in TANK_PAIRS], ids="+".join)
+def test_sweep_tank_every_marked_effect_alone_and_random_pairs(kinds, require_fmus, clean_command):
     require_fmus("InverseKinematics", "CouplingCompensator", "MotionController", "ActuatorServo", "ForwardKinematics")
-    effects, seed = draw(TANK_DRAW, names, ("tank", names))
-    why = found(tank_case(effects, seed), effects)
-    assert not why, f"STEWARTSIM_SWEEP_SEED={MASTER}: {effects} seed {seed}: {why}"
+    why, hidden = tank_marked_case(kinds, kinds, clean_command)
+    assert not why, f"STEWARTSIM_SWEEP_SEED={MASTER}: {hidden}: {why}"
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("excitation", [True, False], ids=["multi-axis", "yaw"])
-def test_coulomb_in_the_tank_servos_is_never_reported_as_a_delay(excitation, require_fmus):
-    """Issue 15: Coulomb friction came out as a 4 ms (multi-axis) or 12 ms (yaw) delay."""
+def test_sweep_tank_clean_record_adds_nothing(require_fmus):
     require_fmus("InverseKinematics", "CouplingCompensator", "MotionController", "ActuatorServo", "ForwardKinematics")
-    effects, seed = draw(TANK_DRAW, ("coulomb",), ("coulomb-delay", excitation))
-    d = tank_case(effects, seed, excitation)
-    assert "delay" not in d.effects, f"STEWARTSIM_SWEEP_SEED={MASTER}: {effects}: {d.effects}"
-    assert not found(d, effects), f"STEWARTSIM_SWEEP_SEED={MASTER}: {effects}: {found(d, effects)}"
+    _, d = tank_case({}, int(rng_for("tank-clean").integers(0, 2 ** 31)), TANK_LIB)
+    assert d.effects == [], f"STEWARTSIM_SWEEP_SEED={MASTER}: clean record: added {d.effects}"

@@ -84,7 +84,7 @@ def test_tie_break_names_coulomb_when_the_residual_steps_and_a_delay_when_it_doe
     assert status["other"].startswith("not selected")
 
 
-def test_look_alikes_are_named_and_only_one_is_fitted():
+def test_look_alikes_are_named_and_fitted_beside_the_pick():
     rng = np.random.default_rng(5)
     a = rng.normal(size=T.size)
     cols = {"base_angle_3": a[:, None], "platform_angle_3": (a + 0.02 * rng.normal(size=T.size))[:, None],
@@ -94,9 +94,10 @@ def test_look_alikes_are_named_and_only_one_is_fitted():
     cands = [Candidate(effect=n, status="screened") for n in cols]
     select(eng, ev, cands, cols, r, float(r @ r))
     status = {c.effect: c.status for c in cands}
-    assert sum(s == "screened" for s in status.values()) == 1
-    fitted = next(n for n, s in status.items() if s == "screened")
+    # the pick and its look-alike go to the closed-loop fit; the unrelated column does not
+    assert status["base_angle_3"] == status["platform_angle_3"] == "screened" and status["x"] != "screened"
+    fitted = eng.sparse_support[0][0]
     other = ({"base_angle_3", "platform_angle_3"} - {fitted}).pop()
-    assert "cannot be told apart" in status[other] and fitted in status[other]
-    assert eng.sparse_support[0][0] == fitted and eng.sparse_support[0][1] > 0.9
-    assert any(fitted in n and other in n and "cannot be told apart" in n for n in eng.notes)
+    assert eng.alternatives == {other: fitted}
+    assert eng.sparse_support[0][1] > 0.9 and len(eng.sparse_support) == 1
+    assert any(fitted in n and other in n and "look alike to the linear screening" in n for n in eng.notes)

@@ -9,6 +9,8 @@ The fast tests check the sparse fit on a toy line; the sweep over seeds is slow.
 
 import math
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -111,7 +113,7 @@ def require_fmus():  # module scope for the shared record (tests/conftest.py's i
 
 
 def _tank(seed, duration=3.0, **hidden):
-    from stewartsim.diagnosis.effects import library_for_system
+    from stewartsim.diagnosis.effects import load_effects
     from stewartsim.diagnosis.simulator import FmuSimulator
     from stewartsim.paths import SYSTEMS
     from stewartsim.studies.tank.hidden import hidden_record
@@ -123,7 +125,10 @@ def _tank(seed, duration=3.0, **hidden):
     ins = rec.input_values()
     sim = FmuSimulator(rig, ins, outputs, time=rec.time)
     units = {c.variable: "m" if c.unit == "mm" else "rad" for c in TANK_CHANNELS["outputs"]}
-    d = diagnose(sim, rec.measured(), library_for_system(rig), time=rec.time, config=DiagnosisConfig(max_effects=0),
+    # the narrowed library (tank_templates.toml): its per-leg length offset is the path the terms run
+    # along, and it has no joint height, which the marked library now names as an FMU parameter
+    lib = load_effects(Path(__file__).with_name("tank_templates.toml"))
+    d = diagnose(sim, rec.measured(), lib, time=rec.time, config=DiagnosisConfig(max_effects=0),
                  inputs={k: v for k, v in ins.items() if k.startswith("ik.pose.")}, units=units, workers=2)
     return rec, d
 
@@ -181,3 +186,56 @@ def test_tank_hidden_effects_over_seeds(seed, require_fmus):
     rec, d = _tank(seed=seed, duration=4.0)
     _check_periodic(rec, d)
     _check_geometric(rec, d)
+
+
+def test_terms_table_of_an_effects_file_is_read_and_checked(tmp_path):
+    """[terms] in effects.toml sets the data-driven step; a bad key or value is refused by name."""
+    from stewartsim.diagnosis.effects import load_effects
+    from stewartsim.diagnosis.config import terms_config
+    from stewartsim.diagnosis.terms import TermsConfig
+    from stewartsim.errors import InputError
+
+    base = '[[effect]]\nname = "o"\nparameters = { "m.o" = 1.0 }\nstep = 0.1\nbounds = [-1.0, 1.0]\n'
+    f = tmp_path / "effects.toml"
+    f.write_text(base + "[terms]\nmax_terms = 0\npitch_range = [0.02, 0.2]\nplay_widths = [0.01]\n")
+    lib = load_effects(f)
+    cfg = terms_config(lib.settings["terms"])
+    assert (cfg.max_terms, cfg.pitch_range, cfg.play_widths) == (0, (0.02, 0.2), (0.01,))
+    assert cfg.max_basis == TermsConfig().max_basis  # the rest at the defaults
+    for bad, word in [("max_terms = 1.5", "max_terms"), ("pitch_ratio = 0.9", "pitch_ratio"),
+                      ("pitch_range = [0.3, 0.1]", "pitch_range"), ("pitches = 3", "pitches")]:
+        f.write_text(base + "[terms]\n" + bad + "\n")
+        with pytest.raises(InputError, match=word):
+            load_effects(f)
+
+
+def test_terms_table_reaches_the_diagnosis():
+    """max_terms = 0 in the library's [terms] turns the data-driven step off (no term is tried)."""
+    from stewartsim.diagnosis.diagnose import diagnose
+    from stewartsim.diagnosis.effects import EffectLibrary, effect_from_spec
+
+    class Line:  # y = offset + a periodic error no effect explains
+        outputs, n = ("m.y",), 400
+
+        def __init__(self):
+            self.x = np.linspace(0.0, 1.0, self.n)
+
+        def supports(self, p):
+            return p == "m.o"
+
+        def nominal(self, p):
+            return 0.0
+
+        def simulate(self, overrides, stop=None):
+            return {"m.y": self.x + overrides.get("m.o", 0.0)}
+
+    t = 0.01 * np.arange(400)
+    x = np.linspace(0.0, 1.0, 400)
+    rng = np.random.default_rng(3)
+    y = x + 0.02 * np.sin(2 * np.pi * x / 0.1) + 1e-4 * rng.normal(size=400)
+    lib = EffectLibrary((effect_from_spec({"name": "o", "parameters": {"m.o": 1.0}, "step": 0.01,
+                                           "bounds": [-1.0, 1.0]}),), settings={"terms": {"max_terms": 0}})
+    off = diagnose(Line(), {"m.y": y}, lib, time=t)
+    on = diagnose(Line(), {"m.y": y}, EffectLibrary(lib.effects, settings={}), time=t)
+    assert not off.terms.terms
+    assert on.terms.terms, "the periodic error should give a term when the step is on"
