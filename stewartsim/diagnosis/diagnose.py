@@ -255,7 +255,9 @@ def _stop_reason(eng: Engine, current: Evaluation, rounds: list) -> str:
 
 
 def _to_fit(eng: Engine, ranked: list[Candidate], perp: dict) -> list[Candidate]:
-    """The best-ranked candidates to fit; of a group the record cannot tell apart, the one listed first."""
+    """The best-ranked candidates to fit (``n_fit`` groups); of a group the linear screening cannot tell
+    apart, the one listed first, or, after a sparse screening, each of them beside the others (the
+    closed-loop fit and the BIC decide, :func:`_name_look_alikes`)."""
     cfg = eng.cfg
     alternatives = getattr(eng, "alternatives", {})  # look-alike -> the sparse screening's pick
     main = [c for c in ranked if c.effect not in alternatives]
@@ -264,9 +266,17 @@ def _to_fit(eng: Engine, ranked: list[Candidate], perp: dict) -> list[Candidate]
     to_fit: list[Candidate] = []
     done: set[str] = set()
 
+    taken = []
+
     def take(c):
+        taken.append(c)
         group = [x for x in ranked if x.effect not in done
                  and (x is c or screening.equivalent(eng, x.effect, c.effect, perp))]
+        if alternatives:  # the sparse screening's look-alikes: each is fitted, the closed-loop fit decides
+            for x in group:
+                done.add(x.effect)
+                to_fit.append(x)
+            return
         rep = min(group, key=lambda x: order[x.effect])
         for x in group:
             done.add(x.effect)
@@ -280,7 +290,7 @@ def _to_fit(eng: Engine, ranked: list[Candidate], perp: dict) -> list[Candidate]
     for c in main:
         if c.effect in done:
             continue
-        if len(to_fit) >= cfg.n_fit or c.explained < max(cfg.min_screen, cfg.fit_ratio * best):
+        if len(taken) >= cfg.n_fit or c.explained < max(cfg.min_screen, cfg.fit_ratio * best):
             c.status = "not fitted (screens too low)"
             continue
         take(c)
@@ -360,8 +370,9 @@ def _name_look_alikes(eng: Engine, chosen: tuple, results: list[tuple]) -> None:
     a = chosen[0].effect
     for c, _, tests in results:
         b = c.effect
-        if c is chosen[0] or not (alternatives.get(b) == a or alternatives.get(a) == b
-                                  or (alternatives.get(a) is not None and alternatives.get(a) == alternatives.get(b))):
+        linked = (alternatives.get(b) == a or alternatives.get(a) == b
+                  or (alternatives.get(a) is not None and alternatives.get(a) == alternatives.get(b)))
+        if c is chosen[0] or not linked:
             continue
         gap = tests["delta_bic"] - chosen[2]["delta_bic"]
         if not tests["reasons"] and gap < BIC_TIE:
@@ -375,11 +386,24 @@ def _name_look_alikes(eng: Engine, chosen: tuple, results: list[tuple]) -> None:
 def _support(eng: Engine, ranked: list[Candidate]) -> list[Candidate]:
     """The sparse screening's picks on the short list, in the order picked (empty without a sparse screening).
 
-    A pick that the record cannot tell from another one fitted (:func:`_to_fit`) stays out.
+    A pick that the record cannot tell from another one fitted (:func:`_to_fit`) stays out. A
+    pick whose look-alikes were fitted beside it alone is replaced by the one of them whose fit
+    left the least on the fit part (the linear screening's pick is not always the closed loop's).
     """
     by = {c.effect: c for c in ranked}
-    return [by[n] for n, _ in eng.sparse_support
-            if n in by and not by[n].status.startswith("not fitted: indistinguishable")]
+    alternatives = getattr(eng, "alternatives", {})
+    eng.support_groups = {}  # pick -> its look-alikes (a joint fit may swap one in)
+    out = []
+    for n, _ in eng.sparse_support:
+        if n not in by or by[n].status.startswith("not fitted: indistinguishable"):
+            continue
+        group = [by[x] for x in [n, *[o for o, lead in alternatives.items() if lead == n]] if x in by]
+        fitted = [c for c in group if c.train_ratio is not None]
+        best = min(fitted, key=lambda c: c.train_ratio) if fitted else by[n]
+        if best not in out:
+            out.append(best)
+            eng.support_groups[best.effect] = [c for c in group if c is not best]
+    return out
 
 
 def _fit_joint(eng: Engine, current: Evaluation, members: list[Candidate], starts: dict) -> Evaluation | None:
@@ -477,10 +501,24 @@ def _fit_support(eng: Engine, current: Evaluation, ranked: list[Candidate], perp
             fits[key] = _fit_joint(eng, current, list(group), _joint_start(eng, current, list(group), perp))
         return fits[key]
 
-    joint = fit_of(members)
-    size = sum(lib[c.effect].size for c in members)
-    tests = acceptance.compare(eng, current, joint, size) if joint is not None else None
-    if tests is None or not (tests["t"] > cfg.z and tests["improvement"] >= cfg.min_improvement):
+    def passes(group):
+        joint = fit_of(group)
+        size = sum(lib[c.effect].size for c in group)
+        tests = acceptance.compare(eng, current, joint, size) if joint is not None else None
+        ok = tests is not None and tests["t"] > cfg.z and tests["improvement"] >= cfg.min_improvement
+        return ok, joint, tests
+
+    ok, joint, tests = passes(members)
+    swaps = [(i, alt) for i, c in enumerate(members) for alt in eng.support_groups.get(c.effect, [])[:3]]
+    for i, alt in swaps if not ok else ():  # a look-alike of one pick in its place (at most 3 per pick)
+        trial = members[:i] + [alt] + members[i + 1:]
+        t_ok, t_joint, t_tests = passes(trial)
+        if t_ok:
+            eng.notes.append(f"{' + '.join(c.effect for c in members)} fitted together fail the held-out tests; with "
+                             f"{alt.effect} in place of its look-alike {members[i].effect} they pass")
+            members, ok, joint, tests = trial, t_ok, t_joint, t_tests
+            break
+    if not ok:
         why = "the run failed" if tests is None else "; ".join(r for r in tests["reasons"] if not r.startswith("BIC"))
         for c in members:
             c.status += ("; fitted together with " + ", ".join(x.effect for x in members if x is not c)
