@@ -265,7 +265,7 @@ static int advance(const ModelInstance *comp, int i, double c, double dt, double
     return play(*q, b, y);
 }
 
-/* ---- the common path: no effect that kinks the right-hand side, in either mode ---------- */
+/* ---- the fast paths: one solver step of one axis, with the constants gathered once ------- */
 
 /* The constants of the servo law, gathered once per communication step as the same products
  * servo_law, servo_limit and saturation_of form, so the results are bit-identical. In force
@@ -276,7 +276,7 @@ typedef struct {
     double limit; /* 2 zeta wn vmax */
     bool limited; /* servo mode and vmax > 0 */
     bool force;   /* servo.mode = 1 */
-    double drive_gain, viscous; /* drive.gain, axis.viscous (force mode) */
+    double drive_gain, viscous, mass; /* drive.gain, axis.viscous, axis.mass */
     double smin, smax;
 } ServoConstants;
 
@@ -284,47 +284,75 @@ static ServoConstants servo_constants(const ModelInstance *comp) {
     const bool force = M(mode) == MODE_FORCE;
     const ServoConstants s = {M(wn) * M(wn), 2 * M(zeta) * M(wn), servo_limit(comp),
                               !force && M(velocity_limit) > 0, force, M(drive_gain),
-                              M(viscous), M(stroke_min), M(stroke_max)};
+                              M(viscous), M(mass), M(stroke_min), M(stroke_max)};
     return s;
 }
 
+/* The effects of axis i that act inside a step, gathered once per communication step. */
+typedef struct {
+    double F0;         /* side_force: offset[i].force - disturbance[i].force */
+    double vpos, vneg; /* viscous[i].delta_positive, delta_negative */
+    double cpos, cneg; /* coulomb[i].positive, negative */
+    double b;          /* backlash[i].width */
+    bool kinked;       /* kinked_at_rest */
+    bool bare;         /* delta_positive = 0 and F0 = 0: dFv v + F0 is a zero, not divided */
+} AxisEffects;
+
+static AxisEffects axis_effects(const ModelInstance *comp, int i) {
+    const double F0 = side_force(comp, i);
+    const AxisEffects e = {F0, M(viscous_pos[i]), M(viscous_neg[i]), M(coulomb_pos[i]),
+                           M(coulomb_neg[i]), M(backlash[i]), kinked_at_rest(comp, i),
+                           M(viscous_pos[i]) == 0 && F0 == 0};
+    return e;
+}
+
 /* saturation_of (0 in force mode). */
-static int plain_saturation(const ServoConstants *s, double r, double q) {
+static inline int plain_saturation(const ServoConstants *s, double r, double q) {
     if (!s->limited) return 0;
     const double e = s->wn2 * (r - q);
     return e > s->limit ? 1 : e < -s->limit ? -1 : 0;
 }
 
-/* acceleration_in without a kink at rest (dFv = viscous[i].delta_positive, F0 = side_force:
- * offset[i].force - disturbance[i].force), the same operations in the same order. */
+/* The nominal law a0 of acceleration_in: servo_law (mode 0) or (g_tau u - Fv v) / M (mode 1). */
 static inline __attribute__((always_inline)) double
-plain_acceleration(const ServoConstants *s, bool force, int saturation, double dFv, double F0,
-                   double mass, double c, double q, double v) {
-    double a0;
-    if (force) {
-        a0 = (s->drive_gain * c - s->viscous * v) / mass;
-    } else {
-        const double drive = saturation ? saturation * s->limit : s->wn2 * (c - q);
-        a0 = drive - s->kv * v;
-    }
-    /* without the effects dFv v + F0 is a zero (or NaN), which the division leaves as it is */
-    return dFv == 0 && F0 == 0 ? a0 - (dFv * v + F0) : a0 - (dFv * v + F0) / mass;
+nominal_acceleration(const ServoConstants *s, bool force, int saturation, double c, double q,
+                     double v) {
+    if (force) return (s->drive_gain * c - s->viscous * v) / s->mass;
+    const double drive = saturation ? saturation * s->limit : s->wn2 * (c - q);
+    return drive - s->kv * v;
 }
 
-/* One solver step of actuator i (either mode) when it tracks no reversals (no friction, no
- * viscous asymmetry, no backlash) and the step starts and ends inside the stroke on one side
- * of the saturation: advance's first pass without the checks that cannot fire there (inside
- * the stroke no end stop holds the axis). False, with q and v untouched, when the step
- * starts or ends elsewhere: advance then takes it. */
-static inline __attribute__((always_inline)) bool
-advance_plain_in(const ModelInstance *comp, const ServoConstants *s, bool force, int i, double c,
-                 double dt, double *q, double *v) {
+/* acceleration_in on the piece (saturation, direction), the same operations in the same
+ * order; `kinked` and `bare` as in AxisEffects, given as constants where the call is inlined.
+ * Without a kink, dFv v + F0 is a zero when bare (or NaN), which the division by M leaves as
+ * it is, so it is not divided. */
+static inline __attribute__((always_inline)) double
+fast_acceleration(const ServoConstants *s, const AxisEffects *e, bool force, bool kinked,
+                  bool bare, int saturation, int direction, double c, double q, double v) {
+    const double a0 = nominal_acceleration(s, force, saturation, c, q, v);
+    if (!kinked) return bare ? a0 - (e->vpos * v + e->F0) : a0 - (e->vpos * v + e->F0) / s->mass;
+    if (direction == 0) return 0;
+    const double dFv = direction > 0 ? e->vpos : e->vneg;
+    const double Fc = direction > 0 ? e->cpos : -e->cneg;
+    return a0 - (dFv * v + e->F0 + Fc) / s->mass;
+}
+
+/* The outcome of a fast step. */
+enum { FAST_NONE = 0, FAST_DONE, FAST_REST };
+
+/* fast_step_in's RK4 step on the piece (sat, dir), its checks and the play. */
+static inline __attribute__((always_inline)) int
+fast_rk4(const ServoConstants *s, const AxisEffects *e, bool force, bool tracks, bool kinked,
+         bool bare, int sat, int dir, double c, double dt, double *q, double *v, double *y,
+         int *contact) {
     const double q0 = *q, v0 = *v;
-    if (!(q0 < s->smax && q0 > s->smin)) return false;
-    const double dFv = M(viscous_pos[i]), F0 = side_force(comp, i), mass = M(mass);
-    const int sat = plain_saturation(s, c, q0);
-#define ACC(qq, vv) plain_acceleration(s, force, sat, dFv, F0, mass, c, qq, vv)
+#define ACC(qq, vv) fast_acceleration(s, e, force, kinked, bare, sat, dir, c, qq, vv)
     const double k1q = v0, k1v = ACC(q0, v0);
+    if (!tracks && v0 == 0 && !signbit(v0) && k1v == 0 && !(q0 == 0 && signbit(q0))) {
+        *y = q0;
+        *contact = 0;
+        return FAST_REST;
+    }
     const double k2q = v0 + 0.5 * dt * k1v;
     const double k2v = ACC(q0 + 0.5 * dt * k1q, k2q);
     const double k3q = v0 + 0.5 * dt * k2v;
@@ -334,17 +362,94 @@ advance_plain_in(const ModelInstance *comp, const ServoConstants *s, bool force,
 #undef ACC
     const double q1 = q0 + dt / 6 * (k1q + 2 * k2q + 2 * k3q + k4q);
     const double v1 = v0 + dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v);
-    if (q1 > s->smax || q1 < s->smin || plain_saturation(s, c, q1) != sat) return false;
+    if (q1 > s->smax || q1 < s->smin || plain_saturation(s, c, q1) != sat ||
+        (dir != 0 && dir * v1 <= 0))
+        return FAST_NONE;
     *q = clip(q1, s->smin, s->smax);
     *v = v1;
-    return true;
+    *contact = tracks && e->b > 0 ? play(*q, e->b, y) : (*y = *q, 0);
+    return FAST_DONE;
 }
 
-/* advance_plain_in compiled once per mode, so the servo's step carries no test of the mode. */
-static bool advance_plain(const ModelInstance *comp, const ServoConstants *s, int i, double c,
-                          double dt, double *q, double *v) {
-    return s->force ? advance_plain_in(comp, s, true, i, c, dt, q, v)
-                    : advance_plain_in(comp, s, false, i, c, dt, q, v);
+/* One solver step of axis i (either mode) that starts strictly inside the stroke, where no end
+ * stop holds it, and ends on the piece of the right-hand side it starts on: advance's first
+ * pass with the constants gathered. FAST_NONE, with q, v and y untouched, when the step starts
+ * or ends elsewhere: advance then takes it. FAST_REST when the axis is at rest and stays
+ * there bit for bit: v = +0, ddq = 0, q not -0, so every stage of RK4 repeats the first and
+ * the rest of the communication step, with the command held, leaves the state as it is.
+ * *contact is the play's, as advance returns it. */
+static inline __attribute__((always_inline)) int
+fast_step_in(const ServoConstants *s, const AxisEffects *e, bool force, bool tracks,
+             bool kinked, bool bare, double c, double dt, double *q, double *v, double *y,
+             int *contact) {
+    const double q0 = *q, v0 = *v;
+    if (!(q0 < s->smax && q0 > s->smin)) return FAST_NONE;
+    const int sat = plain_saturation(s, c, q0);
+    int dir = 0; /* the piece's direction (piece_of) */
+    if (tracks) {
+        if (v0 != 0) {
+            dir = v0 > 0 ? 1 : -1;
+        } else {
+            const double Fo = force ? s->drive_gain * c - e->F0
+                                    : s->mass * nominal_acceleration(s, false, sat, c, q0, 0) -
+                                          e->F0;
+            dir = Fo > e->cpos ? 1 : Fo < -e->cneg ? -1 : 0;
+        }
+        if (kinked && dir == 0) { /* stuck: advance stops here for the rest of dt */
+            *contact = e->b > 0 ? play(q0, e->b, y) : (*y = q0, 0);
+            return FAST_DONE;
+        }
+    }
+    /* the saturation as a constant where it is 0 (the servo's usual piece, and force mode) */
+    return force || sat == 0
+               ? fast_rk4(s, e, force, tracks, kinked, bare, 0, dir, c, dt, q, v, y, contact)
+               : fast_rk4(s, e, force, tracks, kinked, bare, sat, dir, c, dt, q, v, y, contact);
+}
+
+/* The n solver steps of dt of axis i with the command c held (no delay): the fast step, or
+ * advance where it cannot go. Once the axis is at rest bit for bit (FAST_REST) it stays so
+ * over the steps left. Returns the play's contact after the last step. */
+static inline __attribute__((always_inline)) int
+run_in(const ModelInstance *comp, const ServoConstants *s, const AxisEffects *e, bool force,
+       bool tracks, bool kinked, bool bare, int i, double c, double dt, long n, double *q,
+       double *v, double *y) {
+    double qq = *q, vv = *v;
+    int contact = 0;
+    for (long k = 0; k < n; k++) {
+        const int fast = fast_step_in(s, e, force, tracks, kinked, bare, c, dt, &qq, &vv, y,
+                                      &contact);
+        if (fast == FAST_REST) break;
+        if (fast == FAST_NONE) {
+            double q1 = qq, v1 = vv; /* qq and vv stay in registers */
+            contact = advance(comp, i, c, dt, &q1, &v1, y);
+            qq = q1;
+            vv = v1;
+        }
+    }
+    *q = qq;
+    *v = vv;
+    return contact;
+}
+
+/* run_in compiled once per mode and kind of axis, so the steps carry no test of them. */
+static int run_axis(const ModelInstance *comp, const ServoConstants *s, const AxisEffects *e,
+                    int i, double c, double dt, long n, double *q, double *v, double *y) {
+    const bool tracks = e->kinked || e->b > 0;
+#define RUN(force, tracks, kinked, bare) \
+    run_in(comp, s, e, force, tracks, kinked, bare, i, c, dt, n, q, v, y)
+    if (s->force) {
+        if (!tracks) return e->bare ? RUN(true, false, false, true) : RUN(true, false, false, false);
+        return e->kinked ? RUN(true, true, true, false) : RUN(true, true, false, false);
+    }
+    if (!tracks) return e->bare ? RUN(false, false, false, true) : RUN(false, false, false, false);
+    return e->kinked ? RUN(false, true, true, false) : RUN(false, true, false, false);
+#undef RUN
+}
+
+/* One solver step of dt of axis i with the command c held (a piece of a delayed command). */
+static int step_axis(const ModelInstance *comp, const ServoConstants *s, const AxisEffects *e,
+                     int i, double c, double dt, double *q, double *v, double *y) {
+    return run_axis(comp, s, e, i, c, dt, 1, q, v, y);
 }
 
 /* The outputs of actuator i from its state, with the command c that acts at this instant. */
@@ -363,6 +468,21 @@ static void calculate_outputs(ModelInstance *comp, int i, double c, int contact)
         M(velocity[i]) = v;
         M(acceleration[i]) = a;
     }
+}
+
+/* calculate_outputs of an axis that tracks no reversals (no friction, no viscous asymmetry,
+ * no backlash), from the constants: acceleration and drive_force share the nominal law. */
+static void plain_outputs(ModelInstance *comp, const ServoConstants *s, const AxisEffects *e,
+                          int i, double c) {
+    const double q = M(x[i]), v = M(v[i]);
+    const int sat = plain_saturation(s, c, q);
+    const double a0 = nominal_acceleration(s, s->force, sat, c, q, v);
+    double a = a0 - (e->vpos * v + e->F0) / s->mass;
+    if ((q >= s->smax && a > 0) || (q <= s->smin && a < 0)) a = 0; /* on the stop */
+    M(force[i]) = s->force ? s->drive_gain * c : s->mass * a0 + s->viscous * v;
+    M(position[i]) = q;
+    M(velocity[i]) = v;
+    M(acceleration[i]) = a;
 }
 
 /* The command c (r) of actuator i with the velocity feed-forward folded in (mode 0):
@@ -504,17 +624,20 @@ static double fastest_rate(const ModelInstance *comp, int i) {
 /* The number of solver steps in the communication step h (at most MAX_SOLVER_STEPS, so a
  * DoStep does bounded work), or an error before any of them is taken. */
 static Status check_step(ModelInstance *comp, double t, double h, long *n) {
-    const double ratio = h / M(step);
+    const double ratio = h / M(step), whole = round(ratio);
     *n = 0;
-    Status status = check_work(comp, t, h, round(ratio), MAX_SOLVER_STEPS, "solver steps",
+    Status status = check_work(comp, t, h, whole, MAX_SOLVER_STEPS, "solver steps",
                                "solver.step", M(step));
     if (status > STATUS_WARNING) return status;
-    *n = lround(ratio);
+    *n = (long)whole; /* lround(ratio): whole is at most MAX_SOLVER_STEPS */
     if (*n < 1 || fabs(ratio - (double)*n) > 1e-9 * (double)*n)
         return log_status(comp, STATUS_ERROR,
                           "communication step %.17g s is not a whole multiple of solver.step = "
                           "%.17g s (ratio %.12g): choose a solver.step that divides every "
                           "communication step", h, M(step), ratio);
+    /* the rest depends on the parameters only, which no step can change (none is tunable;
+     * a reset sets nSteps to 0) */
+    if (comp->nSteps != 0) return STATUS_OK;
     for (int i = 0; i < N_ACT; i++) {
         const double rate = fastest_rate(comp, i);
         if (M(step) * rate > 2)
@@ -523,7 +646,7 @@ static Status check_step(ModelInstance *comp, double t, double h, long *n) {
                               "fastest rate is %g 1/s (from servo.wn and servo.zeta, or from "
                               "(axis.viscous + viscous.delta) / axis.mass), and RK4 needs "
                               "solver.step <= %g s", M(step), i + 1, rate, 2 / rate);
-        if (comp->nSteps == 0 && M(delay[i]) > (SLOTS - 1) * h * (1 + 1e-9))
+        if (M(delay[i]) > (SLOTS - 1) * h * (1 + 1e-9))
             return log_status(comp, STATUS_ERROR,
                               "parameter delay[%d].time = %g s is longer than the delay buffer "
                               "holds: %d slots of the communication step %g s reach back %g s",
@@ -556,6 +679,49 @@ Status model_initialize(ModelInstance *comp) {
     return status;
 }
 
+/* The outputs of actuator i, by the fast path where it applies. */
+static void outputs(ModelInstance *comp, const ServoConstants *s, const AxisEffects *e, int i,
+                    double c, int contact) {
+    if (e->kinked || e->b > 0)
+        calculate_outputs(comp, i, c, contact);
+    else
+        plain_outputs(comp, s, e, i, c);
+}
+
+/* Actuator i over the communication step [t, t + h] of n solver steps of dt, its command
+ * delayed: one solver step per piece of constant (delayed) command, the whole solver step
+ * unless the delayed command switches inside it. False (an error logged) when the delay
+ * reaches past the buffer. */
+static bool delayed_axis(ModelInstance *comp, const ServoConstants *s, const AxisEffects *e,
+                         int i, double t, long n, double dt, double tol) {
+    double q = M(x[i]), v = M(v[i]), c = 0;
+    int contact = 0;
+    for (long k = 0; k < n; k++) {
+        double tau = t + (double)k * dt, remaining = dt;
+        while (remaining > 0) {
+            double raw, until;
+            if (!delayed_command(comp, i, tau, tol, &raw, &until)) {
+                log_status(comp, STATUS_ERROR,
+                           "parameter delay[%d].time = %g s reaches back to t = %.9g s, beyond "
+                           "the last %d communication steps the delay buffer holds", i + 1,
+                           M(delay[i]), tau - M(delay[i]), SLOTS);
+                return false;
+            }
+            const double piece = until > tau + tol && until < tau + remaining - tol
+                                     ? until - tau
+                                     : remaining;
+            c = feed_forward(comp, i, effective_command(comp, i, raw));
+            contact = step_axis(comp, s, e, i, c, piece, &q, &v, &M(load[i]));
+            tau += piece;
+            remaining -= piece;
+        }
+    }
+    M(x[i]) = q;
+    M(v[i]) = v;
+    outputs(comp, s, e, i, c, contact);
+    return true;
+}
+
 Status model_do_step(ModelInstance *comp, double t, double h) {
     long n;
     Status status = check_step(comp, t, h, &n);
@@ -564,48 +730,18 @@ Status model_do_step(ModelInstance *comp, double t, double h) {
     const double dt = h / (double)n, tol = 1e-6 * dt;
     const ServoConstants constants = servo_constants(comp);
     for (int i = 0; i < N_ACT; i++) {
-        double q = M(x[i]), v = M(v[i]), c = 0;
-        int contact = 0;
-        if (M(delay[i]) == 0) {
-            /* no delay: the command just pushed acts over the whole step */
-            const bool plain = !tracks_reversals(comp, i);
-            c = feed_forward(comp, i, effective_command(comp, i, active_command(comp, i)));
-            for (long k = 0; k < n; k++) {
-                if (plain && advance_plain(comp, &constants, i, c, dt, &q, &v)) {
-                    M(load[i]) = q;
-                    contact = 0;
-                } else {
-                    contact = advance(comp, i, c, dt, &q, &v, &M(load[i]));
-                }
-            }
-            M(x[i]) = q;
-            M(v[i]) = v;
-            calculate_outputs(comp, i, c, contact);
+        const AxisEffects effects = axis_effects(comp, i);
+        if (M(delay[i]) != 0) {
+            if (!delayed_axis(comp, &constants, &effects, i, t, n, dt, tol)) return STATUS_ERROR;
             continue;
         }
-        for (long k = 0; k < n; k++) {
-            /* one RK4 step per piece of constant (delayed) command: the whole solver step
-             * unless the delayed command switches inside it */
-            double tau = t + (double)k * dt, remaining = dt;
-            while (remaining > 0) {
-                double raw, until;
-                if (!delayed_command(comp, i, tau, tol, &raw, &until))
-                    return log_status(comp, STATUS_ERROR,
-                                      "parameter delay[%d].time = %g s reaches back to t = %.9g s, "
-                                      "beyond the last %d communication steps the delay buffer "
-                                      "holds", i + 1, M(delay[i]), tau - M(delay[i]), SLOTS);
-                const double piece = until > tau + tol && until < tau + remaining - tol
-                                         ? until - tau
-                                         : remaining;
-                c = feed_forward(comp, i, effective_command(comp, i, raw));
-                contact = advance(comp, i, c, piece, &q, &v, &M(load[i]));
-                tau += piece;
-                remaining -= piece;
-            }
-        }
+        /* no delay: the command just pushed acts over the whole step */
+        const double c = feed_forward(comp, i, effective_command(comp, i, active_command(comp, i)));
+        double q = M(x[i]), v = M(v[i]);
+        const int contact = run_axis(comp, &constants, &effects, i, c, dt, n, &q, &v, &M(load[i]));
         M(x[i]) = q;
         M(v[i]) = v;
-        calculate_outputs(comp, i, c, contact);
+        outputs(comp, &constants, &effects, i, c, contact);
     }
     return STATUS_OK;
 }

@@ -66,15 +66,34 @@ static double stop_velocity(double d, double a, double Ts, double *n_out) {
     return d / ((n + 1) * Ts) + n * dv / 2;
 }
 
+/* The parameters a sample uses, read once per DoStep (products formed as the equations form
+ * them, so the results are bit-identical): with them in locals the compiler need not read
+ * them again after every store to the state. */
+typedef struct {
+    double Ts, a_max, dv;       /* controller.period, limit.acceleration, a_max Ts */
+    double v_max, smin, smax;   /* limit.velocity, limit.stroke_min, limit.stroke_max */
+    double P;                   /* quantisation.pulses_per_metre */
+    double kpkv, kv, u_sat;     /* kp kv, kv, drive.saturation */
+    double b0, b1;              /* velocity_filter.b0 and 1 - b0 */
+    int mode, shaper_mode, N;   /* controller.mode, shaper.mode, delay.samples */
+} Sampling;
+
+static Sampling sampling(const ModelInstance *comp) {
+    const Sampling c = {M(Ts), M(a_max), M(a_max) * M(Ts), M(v_max), M(stroke_min),
+                        M(stroke_max), M(pulses_per_metre), M(kp) * M(kv), M(kv), M(u_sat),
+                        M(b0), 1 - M(b0), M(mode), M(shaper_mode), M(delay_samples)};
+    return c;
+}
+
 /* One sample of the minimum-time second-order shaper of leg i towards r. */
-static void shape(ModelInstance *comp, int i, double r) {
-    const double Ts = M(Ts), dv = M(a_max) * Ts;
+static void shape(ModelInstance *comp, const Sampling *c, int i, double r) {
+    const double Ts = c->Ts, dv = c->dv;
     const double x = M(x[i]), v = M(v[i]), e = r - x;
     if (e == 0 && v == 0) return;                          /* at rest on the target */
     double n;
-    const double v_stop = copysign(stop_velocity(fabs(e), M(a_max), Ts, &n), e);
+    const double v_stop = copysign(stop_velocity(fabs(e), c->a_max, Ts, &n), e);
     double v_next = clamp(v_stop, v - dv, v + dv);
-    v_next = clamp(v_next, -M(v_max), M(v_max));
+    v_next = clamp(v_next, -c->v_max, c->v_max);
     const double x_next = x + v_next * Ts;
     /* The landing step ends exactly on r, at rest from the next sample on: either the stop
      * velocity covers e in one sample (n = 0), or the step reaches or passes r towards it
@@ -91,7 +110,7 @@ static void shape(ModelInstance *comp, int i, double r) {
         M(v[i]) = copysign(fmin(fabs(v_next), dv), v_next);
         return;
     }
-    M(x[i]) = clamp(x_next, M(stroke_min), M(stroke_max));
+    M(x[i]) = clamp(x_next, c->smin, c->smax);
     M(v[i]) = v_next;
 }
 
@@ -100,27 +119,28 @@ static void shape(ModelInstance *comp, int i, double r) {
  * the stop profile relative to the setpoint's own velocity u. When v* is within the limits
  * and closes d in one sample (n = 0), the step lands on r exactly (x_k = r_k), so tracking
  * accumulates no rounding. */
-static void track(ModelInstance *comp, int i, double r) {
-    const double Ts = M(Ts), dv = M(a_max) * Ts;
+static void track(ModelInstance *comp, const Sampling *c, int i, double r) {
+    const double Ts = c->Ts, dv = c->dv;
     const double x = M(x[i]), v = M(v[i]), d = M(r_prev[i]) - x;
     const double u = (r - M(r_prev[i])) / Ts;
     double n = 0;
-    const double v_gap = d == 0 ? 0 : copysign(stop_velocity(fabs(d), M(a_max), Ts, &n), d);
+    const double v_gap = d == 0 ? 0 : copysign(stop_velocity(fabs(d), c->a_max, Ts, &n), d);
     const double v_want = u + v_gap;
     double v_next = clamp(v_want, v - dv, v + dv);
-    v_next = clamp(v_next, -M(v_max), M(v_max));
+    v_next = clamp(v_next, -c->v_max, c->v_max);
     if (v_next == v_want && n == 0) {
         M(x[i]) = r;
         M(v[i]) = v_next;
         return;
     }
-    M(x[i]) = clamp(x + v_next * Ts, M(stroke_min), M(stroke_max));
+    M(x[i]) = clamp(x + v_next * Ts, c->smin, c->smax);
     M(v[i]) = v_next;
 }
 
 /* The commands of leg i from the delayed shaped setpoint (y, w) and the feedback (q, dq). */
-static void command(ModelInstance *comp, int i, double y, double w, double q, double dq) {
-    const double P = M(pulses_per_metre);
+static void command(ModelInstance *comp, const Sampling *c, int i, double y, double w, double q,
+                    double dq) {
+    const double P = c->P;
     if (P > 0) {
         const double pulses = round(y * P);
         M(command_pulses[i]) = (int)pulses;
@@ -131,13 +151,13 @@ static void command(ModelInstance *comp, int i, double y, double w, double q, do
     }
     M(command_velocity[i]) = w;
     M(feedback_velocity[i]) = dq;
-    if (M(mode) == 1) {
+    if (c->mode == 1) {
         const double q_ref = M(command_position[i]);
-        const double law = M(kp) * M(kv) * (q_ref - q) - M(kv) * dq;
+        const double law = c->kpkv * (q_ref - q) - c->kv * dq;
         const double ud = M(disturbance_drive[i]);
         const double u = ud == 0 ? law : law + ud; /* not -0.0 + 0.0 = +0.0: bit-identical */
-        M(command_drive[i]) = clamp(u, -M(u_sat), M(u_sat));
-        M(saturated[i]) = fabs(u) > M(u_sat);
+        M(command_drive[i]) = clamp(u, -c->u_sat, c->u_sat);
+        M(saturated[i]) = fabs(u) > c->u_sat;
     } else {
         M(command_drive[i]) = 0;
         M(saturated[i]) = false;
@@ -145,14 +165,14 @@ static void command(ModelInstance *comp, int i, double y, double w, double q, do
 }
 
 /* Sample k: every stage of every leg, with the inputs as they are now. */
-static void sample(ModelInstance *comp) {
-    const int N = M(delay_samples), slot = M(delay_index);
+static void sample(ModelInstance *comp, const Sampling *c) {
+    const int N = c->N, slot = M(delay_index);
     for (int i = 0; i < N_LEGS; i++) {
-        const double r = clamp(M(setpoint[i]), M(stroke_min), M(stroke_max));
-        if (M(shaper_mode) == 1)
-            track(comp, i, r);
+        const double r = clamp(M(setpoint[i]), c->smin, c->smax);
+        if (c->shaper_mode == 1)
+            track(comp, c, i, r);
         else
-            shape(comp, i, r);
+            shape(comp, c, i, r);
         M(r_prev[i]) = r;
         M(limited[i]) = M(x[i]) != M(setpoint[i]);
 
@@ -166,11 +186,11 @@ static void sample(ModelInstance *comp) {
         }
 
         const double q = M(feedback_position[i]);
-        const double b0 = M(b0), qf = b0 * q + (1 - b0) * M(q_prev[i]);
-        const double dq = (qf - M(qf_prev[i])) / M(Ts);
+        const double qf = c->b0 * q + c->b1 * M(q_prev[i]);
+        const double dq = (qf - M(qf_prev[i])) / c->Ts;
         M(q_prev[i]) = q;
         M(qf_prev[i]) = qf;
-        command(comp, i, y, w, q, dq);
+        command(comp, c, i, y, w, q, dq);
     }
     if (N > 0) M(delay_index) = (slot + 1) % N;
 }
@@ -235,6 +255,7 @@ Status model_initialize(ModelInstance *comp) {
     M(sample_next) = 0;
     M(delay_index) = 0;
     M(warned_held_feedback) = false;
+    const Sampling constants = sampling(comp);
     for (int i = 0; i < N_LEGS; i++) {
         M(x[i]) = clamp(M(setpoint[i]), M(stroke_min), M(stroke_max));
         M(v[i]) = 0;
@@ -245,7 +266,7 @@ Status model_initialize(ModelInstance *comp) {
             M(delay_v[i * DELAY_MAX + j]) = 0;
         }
         M(q_prev[i]) = M(qf_prev[i]) = M(feedback_position[i]);
-        command(comp, i, M(x[i]), 0, M(feedback_position[i]), 0);
+        command(comp, &constants, i, M(x[i]), 0, M(feedback_position[i]), 0);
     }
     return status;
 }
@@ -271,7 +292,8 @@ Status model_do_step(ModelInstance *comp, double t, double h) {
         M(warned_held_feedback) = true;
         status = STATUS_WARNING;
     }
-    for (int64_t k = first; k < k_end; k++) sample(comp);
+    const Sampling constants = sampling(comp);
+    for (int64_t k = first; k < k_end; k++) sample(comp, &constants);
     if (k_end > first) M(sample_next) = (double)k_end;
     return status;
 }
