@@ -27,16 +27,17 @@ import weakref
 from collections import OrderedDict
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
 
-from stewartsim.data.residuals import ResidualReport, diagnose_residual
-from stewartsim.diagnosis.acceptance import noise_floor
 from stewartsim.diagnosis.config import DiagnosisConfig, check_config
 from stewartsim.diagnosis.effects import EffectLibrary
 from stewartsim.diagnosis.simulator import SimulationFailed, Simulator
 from stewartsim.errors import InputError, RunFailed
+
+if TYPE_CHECKING:
+    from stewartsim.data.residuals import ResidualReport
 
 __all__ = ["Slot", "Model", "Evaluation", "Engine"]
 
@@ -172,6 +173,34 @@ def _pool_ready() -> bool:
     return _WORKER_SIMULATOR is not None
 
 
+#: engines with a worker pool alive, and the limiter of this process's BLAS threads while there are any
+_BLAS_LIMIT = {"engines": 0, "limiter": None}
+
+
+def _one_blas_thread(on: bool) -> None:
+    """One BLAS (OpenBLAS) thread in this process while an engine has a worker pool (`on`: one more engine, else one less).
+
+    With a worker pool on every core, a second BLAS thread gains little on the diagnosis's
+    tall, narrow matrices (a record's samples by tens of columns) and, after each call,
+    spins on a core a simulation worker needs: seconds of CPU over a diagnosis on two
+    cores. The numbers agree with a threaded BLAS to rounding (a threaded dot product sums
+    in another order). The limit is set by the first such engine and lifted by the last
+    one's :meth:`Engine.close`; nothing is done without threadpoolctl (a dependency of
+    scikit-learn).
+    """
+    state = _BLAS_LIMIT
+    state["engines"] += 1 if on else -1
+    if on and state["limiter"] is None:
+        try:
+            from threadpoolctl import threadpool_limits
+        except ImportError:
+            return
+        state["limiter"] = threadpool_limits(limits=1, user_api="blas")
+    elif not on and state["engines"] == 0 and state["limiter"] is not None:
+        state["limiter"].restore_original_limits()
+        state["limiter"] = None
+
+
 def _warm_pool(pool, workers: int) -> None:
     """Start the `workers` processes of `pool` (one task each; their failures are the real runs' to report)."""
     try:
@@ -201,7 +230,8 @@ class Engine:
     progress : bool
         A tqdm counter of the runs on stderr.
     workers : int
-        Processes for side-by-side runs; 1 runs everything in this process.
+        Processes for side-by-side runs; 1 runs everything in this process. With more,
+        this process's BLAS runs on one thread until :meth:`close` (:func:`_one_blas_thread`).
     """
 
     def __init__(self, simulator: Simulator, measured: Mapping[str, np.ndarray], library: EffectLibrary,
@@ -257,6 +287,8 @@ class Engine:
         settings = library.settings
         self.position_var = settings.get("position") if settings.get("position") in simulator.outputs else None
         self.velocity_var = settings.get("velocity") if settings.get("velocity") in simulator.outputs else None
+        from stewartsim.diagnosis.acceptance import noise_floor
+
         self.noise = {s: noise_floor(self.y[s]) for s in self.signals}
         self.current_model: Model | None = None
         self.start_moves: dict[str, dict] = {}
@@ -265,6 +297,7 @@ class Engine:
         self.ahead: OrderedDict = OrderedDict()   # runs made ahead of being asked for, not counted yet (run_many)
         self.n_sims = 0
         self.n_failed = 0
+        self.n_ahead = self.n_ahead_used = 0   # runs made ahead, and those a later call took (the rest is spent)
         self.fail_level = 10.0
         self.w = {s: 1.0 for s in self.signals}
         self.bar = tqdm(total=None, desc="diagnose", unit="run", file=sys.stderr, disable=not progress,
@@ -273,6 +306,7 @@ class Engine:
         self.pool = None
         self._warm = None
         self._remove_init = None
+        self._blas = False
         self.workers = max(int(workers), 1)
         if workers > 1:
             import multiprocessing
@@ -295,6 +329,8 @@ class Engine:
             self._warm = threading.Thread(target=_warm_pool, args=(self.pool, int(workers)), daemon=True,
                                           name="diagnose-pool-start")
             self._warm.start()
+            self._blas = True
+            _one_blas_thread(True)   # until close: the workers have the cores
 
     def set_phase(self, phase: str) -> None:
         """Name what the following runs are for (counted per phase, shown on the progress bar)."""
@@ -302,7 +338,7 @@ class Engine:
         self.bar.set_description(f"diagnose: {phase}")
 
     def close(self) -> None:
-        """Stop the progress bar and the worker pool."""
+        """Stop the progress bar and the worker pool (and give this process's BLAS its threads back)."""
         self.bar.close()
         if self._warm is not None:
             self._warm.join()
@@ -312,6 +348,9 @@ class Engine:
             self.pool = None
         if self._remove_init is not None:
             self._remove_init()
+        if self._blas:
+            self._blas = False
+            _one_blas_thread(False)
 
     # -- runs ------------------------------------------------------------------
     def overrides(self, model: Model) -> dict[str, float]:
@@ -371,10 +410,12 @@ class Engine:
                 if key not in self.cache and key not in todo and key not in self.ahead:
                     extra[key] = (ov, st)
         results = dict(zip(list(need) + list(extra), self._simulate_all(list(need.values()) + list(extra.values()))))
+        self.n_ahead += len(extra)
         for key in extra:
             self.ahead[key] = results[key]
         while len(self.ahead) > CACHE_SIZE:
             self.ahead.popitem(last=False)
+        self.n_ahead_used += len(todo) - len(need)
         for key in todo:
             out, err = results[key] if key in need else self.ahead.pop(key)
             self._store(key, out, err)
@@ -453,6 +494,8 @@ class Engine:
 
     def report(self, ev: Evaluation) -> dict[str, ResidualReport]:
         """Full-record residual diagnostics of every compared signal."""
+        from stewartsim.data.residuals import diagnose_residual
+
         v, q = self.motion(ev.outputs)
         return {s: diagnose_residual(self.y[s], ev.outputs[s], name=s, inputs=self.inputs, velocity=v, position=q,
                                      lags=self.cfg.lags, max_lag=self.cfg.max_lag, dt=self.dt)

@@ -334,8 +334,8 @@ def write_report(diag: Diagnosis, outdir: str | Path, *, command: str = "", unit
     outdir.mkdir(parents=True, exist_ok=True)
     units = dict(units or {})
     data, map_file = (_relative_paths(str(p)) for p in (data, map_file))
-    plots = {"residuals.png": plot_residuals(diag, outdir / "residuals.png", units),
-             "bins.png": plot_bins(diag, outdir / "bins.png", units)}
+    child = _plot_beside(plot_bins, diag, outdir / "bins.png", units)   # on the other core, while this one draws
+    plots = {"residuals.png": plot_residuals(diag, outdir / "residuals.png", units)}
     doc = diag.to_dict()
     doc["metadata"] = _relative_paths(doc["metadata"])
     doc.update({"command": command, "data": data, "map": map_file, "backend": backend, "units": units})
@@ -347,4 +347,44 @@ def write_report(diag: Diagnosis, outdir: str | Path, *, command: str = "", unit
                       fmus={f"{name} ({Path(c.get('fmu', '')).name})": c.get("sha256", "") for name, c in comps.items()},
                       elapsed_s=diag.elapsed, settings={"backend": backend})
     write_text(outdir / "diagnosis.md", _markdown(diag, prov, units, backend, extension))
+    plots["bins.png"] = _plot_joined(child, plot_bins, diag, outdir / "bins.png", units)
     return {"markdown": outdir / "diagnosis.md", "json": outdir / "diagnosis.json", **plots}
+
+
+def _plot_beside(plot, diag: Diagnosis, path: Path, units: Mapping[str, str]) -> int | None:
+    """Start ``plot(diag, path, units)`` in a forked child process; its pid, or None when not started.
+
+    Drawing a figure is a second of Python on one core; the child draws one while this
+    process draws the other and writes the text. Only on POSIX, from the main thread, and
+    when no other thread but a daemon one runs (a fork copies no thread, only their locks);
+    matplotlib is imported here first, so the child imports none of it.
+    """
+    import threading
+
+    if not hasattr(os, "fork") or threading.current_thread() is not threading.main_thread() or any(
+            not t.daemon for t in threading.enumerate() if t is not threading.main_thread()):
+        return None
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+
+    pid = os.fork()
+    if pid == 0:   # the child: draw, and leave without any of the parent's exit handlers
+        code = 1
+        try:
+            plot(diag, path, units)
+            code = 0
+        finally:
+            os._exit(code)
+    return pid
+
+
+def _plot_joined(pid: int | None, plot, diag: Diagnosis, path: Path, units: Mapping[str, str]) -> Path:
+    """The figure of :func:`_plot_beside`'s child once it is done; drawn here without a child or after its failure.
+
+    A failed child is drawn again here, so that its error is raised in this process.
+    """
+    if pid is not None:
+        _, status = os.waitpid(pid, 0)
+        if os.waitstatus_to_exitcode(status) == 0:
+            return path
+    return plot(diag, path, units)

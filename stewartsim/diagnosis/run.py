@@ -251,7 +251,7 @@ def run_diagnosis(system: str | Path, data: str | Path, map_file: str | Path | N
         sim, library = paths.simulator, paths.library(library)
     metadata = dict(getattr(sim, "metadata", {}) or {})
     workers = workers or getattr(sim, "default_workers", 1)
-    _import_figures_behind()
+    imports = _import_figures_behind()
     units = {b.variable: b.si_unit for b in smap.outputs}
     diag = diagnose(sim, ctx.measured, library, time=ctx.time,
                     inputs={**{_short(k): v for k, v in ctx.inputs.items()},
@@ -274,34 +274,45 @@ def run_diagnosis(system: str | Path, data: str | Path, map_file: str | Path | N
                           f"{'' if segment[0] is None else f'{segment[0]:g}'}:"
                           f"{'' if segment[1] is None else f'{segment[1]:g}'})")
     outdir = Path(output) if output else RESULTS / ctx.name
+    if imports is not None:
+        imports.join()      # the report needs them (and forks a figure's process: no import may be under way)
     write_fitted(diag, outdir / "fitted.ssv")
     write_report(diag, outdir, command=command, units=units, data=repo_relative(data),
                  map_file=repo_relative(mpath), backend=backend, extension=extension)
     return diag
 
 
-def _import_figures_behind() -> None:
+def _import_figures_behind():
     """Import the report's figure modules (matplotlib) and scikit-learn (seconds) on a thread while the diagnosis runs.
 
     The diagnosis mostly waits for simulations (in C or in the worker processes), so the
     imports cost no wall time there; the report finds them done (an import in progress is
-    waited for by the import system's module locks).
+    waited for by the import system's module locks). First the Ljung-Box statistic runs
+    once on a few numbers: what it imports (statsmodels) is imported on this thread too,
+    before scikit-learn. The diagnosis needs it at its first step, and the two imported at
+    once on two threads can end in the import system's deadlock error (both import
+    narwhals). Returns the thread (None when matplotlib is imported already).
     """
     import sys
     import threading
 
     if "matplotlib.figure" in sys.modules:
-        return
+        return None
 
     def imports():
         try:
+            from stewartsim.data.residuals import ljung_box
+
+            ljung_box(np.arange(8.0) % 3, 2)   # its imports
             import matplotlib.backends.backend_agg  # noqa: F401
             import matplotlib.figure  # noqa: F401
             import sklearn.linear_model  # noqa: F401  (the data-driven terms)
         except Exception:       # the report's own import says what is wrong
             pass
 
-    threading.Thread(target=imports, daemon=True, name="report-imports").start()
+    thread = threading.Thread(target=imports, daemon=True, name="report-imports")
+    thread.start()
+    return thread
 
 
 def write_fitted(diag: Diagnosis, path: str | Path) -> Path:

@@ -166,13 +166,19 @@ def play(x: np.ndarray, width: float) -> np.ndarray:
     >>> play(np.array([0.0, 1.0, 0.5, 0.0, 1.0]), 1.0).tolist()
     [0.0, 0.5, 0.5, 0.5, 0.5]
     """
-    y = np.empty_like(np.asarray(x, dtype=float))
+    x = np.asarray(x, dtype=float)
     h = 0.5 * width
     prev = float(x[0])
-    for k, xk in enumerate(x):
-        prev = min(max(prev, xk - h), xk + h)
-        y[k] = prev
-    return y
+    out = []
+    for xk in x.tolist():   # min(max(prev, xk - h), xk + h) on Python floats: the same numbers, faster
+        lo = xk - h
+        if lo > prev:
+            prev = lo
+        hi = xk + h
+        if hi < prev:
+            prev = hi
+        out.append(prev)
+    return np.array(out, dtype=float).reshape(x.shape)
 
 
 def _pitches(x: np.ndarray, dt: float, cfg: TermsConfig) -> np.ndarray:
