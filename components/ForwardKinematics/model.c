@@ -39,11 +39,10 @@ static void write_pose(ModelInstance *comp, const double pose[6], const double r
 /* The screw coupling of every leg, c_i = hand (Da + lead error_i) / 2 pi: true when
  * any c_i is not 0 (the twist enters a residual). */
 static bool coupling(ModelInstance *comp, double c[N_LEGS]) {
+    const double hand = M(screw_hand), lead = M(screw_lead);
+    for (int i = 0; i < N_LEGS; i++) c[i] = hand * (lead + M(screw_lead_error[i])) / TWO_PI;
     bool twist = false;
-    for (int i = 0; i < N_LEGS; i++) {
-        c[i] = M(screw_hand) * (M(screw_lead) + M(screw_lead_error[i])) / TWO_PI;
-        if (c[i] != 0) twist = true;
-    }
+    for (int i = 0; i < N_LEGS; i++) twist |= c[i] != 0;
     return twist;
 }
 
@@ -52,16 +51,17 @@ static bool coupling(ModelInstance *comp, double c[N_LEGS]) {
  * does not enter the residual (c (psi - psi_home) is +-0 exactly) and is left to the
  * caller, for the legs at the solution only. */
 static int residuals(ModelInstance *comp, const PlatformHome *ph, const double c[N_LEGS],
-                     bool twist, const double home[N_LEGS], const double pose[6], Rotation *rot,
-                     LegState legs[N_LEGS], double r[N_LEGS], double *worst_r) {
-    rotation_frame(&pose[3], rot);
-    int bad = platform_legs_state(&ph->p, pose, rot, legs, twist);
+                     bool twist, const double home[N_LEGS], const double pose[6], const Rotation *rot,
+                     LegLanes *legs, double r[N_LEGS], double *worst_r) {
+    int bad = lanes_legs(&ph->lanes, pose, rot, legs, twist);
     if (bad) return bad;
+    /* l_i - c_i (psi_i - psi_i,home): exactly l_i when c_i == 0 (l_i > 0, psi_i finite; 0
+     * without `twist`), so no test per leg */
+    for (int i = 0; i < N_LEGS; i++)
+        r[i] = legs->length[i] - c[i] * (legs->psi[i] - ph->home_psi[i]) - home[i] -
+               M(actuator_position[i]);
     double worst = 0;
     for (int i = 0; i < N_LEGS; i++) {
-        double l = legs[i].length;
-        if (c[i] != 0) l -= c[i] * (legs[i].psi - ph->home_psi[i]);
-        r[i] = l - home[i] - M(actuator_position[i]);
         double e = fabs(r[i]);
         if (e > worst) worst = e;  /* fmax(worst, e) without the libm call */
     }
@@ -69,12 +69,12 @@ static int residuals(ModelInstance *comp, const PlatformHome *ph, const double c
     return 0;
 }
 
-/* J = d|L|/dpose - c dpsi/dpose at the legs (one pass per leg), factorised in place;
- * false when singular */
-static bool factorise(const PlatformHome *ph, const Rotation *rot, const LegState legs[N_LEGS],
-                      const double c[N_LEGS], double J[N_LEGS][6], int piv[6]) {
-    platform_jacobian_legs(&ph->p, rot, legs, c, J);
-    return lu6(J, piv);
+/* J = d|L|/dpose - c dpsi/dpose at the legs (one pass over the legs), as its transpose JT,
+ * factorised in place; false when singular */
+static bool factorise(const PlatformHome *ph, const Rotation *rot, const LegLanes *legs,
+                      const double c[N_LEGS], bool twist, double JT[6][N_LEGS], int piv[6]) {
+    lanes_jacobian(&ph->lanes, rot, legs, c, twist, JT);
+    return lu6t(JT, piv);
 }
 
 static Status solve(ModelInstance *comp, const PlatformHome *ph, double h) {
@@ -84,9 +84,10 @@ static Status solve(ModelInstance *comp, const PlatformHome *ph, double h) {
     const double tolerance = M(tolerance);
     const int max_iterations = M(max_iterations);
     Rotation rot;
-    LegState legs[N_LEGS];
-    double pose[6], start[6], r[N_LEGS], J[N_LEGS][6], dx[6];
+    LegLanes legs;
+    double pose[6], start[6], r[N_LEGS], JT[6][N_LEGS], dx[6], qdot[N_LEGS], rate[6];
     int piv[6];
+    for (int i = 0; i < N_LEGS; i++) qdot[i] = M(actuator_velocity[i]);
     bool factorised = false;  /* J holds the factors of the last Newton iterate */
     read_pose(comp, start);
     if (M(cold_start))
@@ -100,18 +101,21 @@ static Status solve(ModelInstance *comp, const PlatformHome *ph, double h) {
     int it = 0, bad = 0;
     double worst_r = INFINITY;
     for (;;) {
-        bad = residuals(comp, ph, c, twist, home, pose, &rot, legs, r, &worst_r);
+        rotation_frame(&pose[3], &rot);
+        bad = residuals(comp, ph, c, twist, home, pose, &rot, &legs, r, &worst_r);
         if (bad) break;
         if (worst_r < tolerance || it >= max_iterations) break;
         it++;
-        factorised = factorise(ph, &rot, legs, c, J, piv);
+        factorised = factorise(ph, &rot, &legs, c, twist, JT, piv);
         if (!factorised) {
             bad = -1;
             break;
         }
         double minus_r[N_LEGS];
         for (int i = 0; i < N_LEGS; i++) minus_r[i] = -r[i];
-        lu6_solve(J, piv, minus_r, dx);
+        /* the step and the pose rates of these factors (used when the next iterate
+         * converges), the two solves at once */
+        lu6t_solve2(JT, piv, minus_r, qdot, dx, rate);
         /* keep a step inside the region where the linearisation means something */
         double scale = 1;
         for (int k = 0; k < 6; k++) {
@@ -148,18 +152,18 @@ static Status solve(ModelInstance *comp, const PlatformHome *ph, double h) {
     }
     /* pose rates: J dpose/dt = dq/dt, with the Jacobian of the last Newton iterate (it
      * differs from the one at the solution by the size of the last step, below 1e-6) */
-    if (it == 0) factorised = factorise(ph, &rot, legs, c, J, piv);
-    double qdot[N_LEGS], rate[6];
-    for (int i = 0; i < N_LEGS; i++) qdot[i] = M(actuator_velocity[i]);
-    if (factorised) lu6_solve(J, piv, qdot, rate);
+    if (it == 0) {
+        factorised = factorise(ph, &rot, &legs, c, twist, JT, piv);
+        if (factorised) lu6t_solve2(JT, piv, qdot, qdot, rate, dx);
+    }
     if (!factorised)
         return log_status(comp, STATUS_DISCARD, "t = %g s: the platform is at a singular pose",
                           comp->time);
     write_pose(comp, pose, rate);
-    if (!twist) platform_twists(&ph->p, legs);  /* the twist outputs at the solution */
+    if (!twist) lanes_twists(&ph->lanes, &legs);  /* the twist outputs at the solution */
     for (int i = 0; i < N_LEGS; i++) {
-        M(leg_twist[i]) = legs[i].psi;
-        M(leg_length[i]) = legs[i].length;
+        M(leg_twist[i]) = legs.psi[i];
+        M(leg_length[i]) = legs.length[i];
     }
     M(converged) = true;
     return STATUS_OK;

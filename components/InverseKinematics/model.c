@@ -18,25 +18,19 @@ static Status calculate(ModelInstance *comp, const PlatformHome *ph) {
     const double pose[6] = {M(pose_x), M(pose_y), M(pose_z), M(pose_roll), M(pose_pitch), M(pose_yaw)};
     const double rate[6] = {M(rate_x), M(rate_y), M(rate_z), M(rate_roll), M(rate_pitch), M(rate_yaw)};
     Rotation rot;
-    LegState legs[N_LEGS];
+    LegLanes legs;
     rotation_frame(&pose[3], &rot);
-    int bad = platform_legs_state(&ph->p, pose, &rot, legs, false);
+    int bad = lanes_legs(&ph->lanes, pose, &rot, &legs, false);
     if (bad)
         return log_status(comp, STATUS_ERROR, "pose puts leg %d through its own joint", bad);
-    LegGradient grad[N_LEGS];
-    double omega[3];
-    platform_state_gradients(&ph->p, legs, false, grad);
-    rotation_omega(&rot, &rate[3], omega);
-    for (int i = 0; i < N_LEGS; i++) {
-        const LegGradient *d = &grad[i];
-        M(leg_velocity[i]) = d->Z[0] * rate[0] + d->Z[1] * rate[1] + d->Z[2] * rate[2] +
-                             d->mz[0] * omega[0] + d->mz[1] * omega[1] + d->mz[2] * omega[2];
-    }
+    double velocity[N_LEGS];
+    lanes_length_rates(&rot, &legs, rate, velocity);
+    for (int i = 0; i < N_LEGS; i++) M(leg_velocity[i]) = velocity[i];
     const double *home_length = ph->home_length;
     int violations = 0;
     for (int i = 0; i < N_LEGS; i++) {
-        M(leg_length[i]) = legs[i].length;
-        M(leg_position[i]) = legs[i].length - home_length[i];
+        M(leg_length[i]) = legs.length[i];
+        M(leg_position[i]) = legs.length[i] - home_length[i];
         if (M(leg_position[i]) < M(stroke_min) || M(leg_position[i]) > M(stroke_max))
             violations |= 1 << i;
     }

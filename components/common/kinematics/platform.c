@@ -252,6 +252,7 @@ const PlatformHome *platform_home(const void *raw) {
         int bad = platform_legs(&home.p, neutral, legs);
         if (bad) home.home_bad = bad;
     }
+    platform_lanes(&home.p, &home.lanes);
     valid = true;
     return &home;
 }
@@ -314,10 +315,6 @@ int platform_legs_state(const Platform *p, const double pose[6], const Rotation 
         if (twist) leg_twist(Gn, g);
     }
     return 0;
-}
-
-void platform_twists(const Platform *p, LegState legs[N_LEGS]) {
-    for (int i = 0; i < N_LEGS; i++) leg_twist(p->gimbal_base[i], &legs[i]);
 }
 
 /* (v - u (u . v)) / n: the part of v across the unit vector u, over n */
@@ -388,40 +385,6 @@ void platform_gradients(const Platform *p, const Rotation *rot, const Leg legs[N
     platform_state_gradients(p, state, twist, grad);
 }
 
-/* One row of d length/d pose - c d psi/d pose (c == 0: the twist terms are not used) */
-INLINE void jacobian_row(const Platform *p, const Rotation *rot, const LegState *g, int i,
-                         double c, double row[6]) {
-    double mz[3], n[3];
-    cross(g->Rb, g->Z, mz);
-    if (c != 0) {
-        double a[3], ma[3];
-        twist_gradient(p->gimbal_base[i], g, a, ma);
-#pragma GCC unroll 3
-        for (int k = 0; k < 3; k++) {
-            row[k] = g->Z[k] - c * a[k];
-            n[k] = mz[k] - c * ma[k];
-        }
-    } else {
-#pragma GCC unroll 3
-        for (int k = 0; k < 3; k++) {
-            row[k] = g->Z[k];
-            n[k] = mz[k];
-        }
-    }
-#pragma GCC unroll 3
-    for (int k = 0; k < 3; k++) row[3 + k] = dot(rot->axis[k], n);
-}
-
-void platform_jacobian_at(const Platform *p, const Rotation *rot, const LegState legs[N_LEGS],
-                          double c, double J[N_LEGS][6]) {
-    for (int i = 0; i < N_LEGS; i++) jacobian_row(p, rot, &legs[i], i, c, J[i]);
-}
-
-void platform_jacobian_legs(const Platform *p, const Rotation *rot, const LegState legs[N_LEGS],
-                            const double c[N_LEGS], double J[N_LEGS][6]) {
-    for (int i = 0; i < N_LEGS; i++) jacobian_row(p, rot, &legs[i], i, c[i], J[i]);
-}
-
 void platform_jacobian_rows(const Rotation *rot, const LegGradient grad[N_LEGS], double c,
                             double J[N_LEGS][6]) {
     for (int i = 0; i < N_LEGS; i++) {
@@ -441,6 +404,19 @@ void rotation_omega(const Rotation *rot, const double rate[3], double omega[3]) 
 #pragma GCC unroll 3
     for (int k = 0; k < 3; k++)
         omega[k] = rate[0] * rot->axis[0][k] + rate[1] * rot->axis[1][k] + rate[2] * rot->axis[2][k];
+}
+
+/* ---- the legs as lanes -------------------------------------------------------------- */
+
+void platform_lanes(const Platform *p, PlatformLanes *pl) {
+    for (int i = 0; i < N_LEGS; i++)
+        for (int k = 0; k < 3; k++) {
+            pl->a[k][i] = p->base[i][k];
+            pl->b[k][i] = p->platform[i][k];
+            pl->gn[k][i] = p->gimbal_base[i][k];
+            pl->gm[k][i] = p->gimbal_platform[i][k];
+        }
+    pl->height = p->height;
 }
 
 /* lu6 (multipliers by the reciprocal pivot) or lu6_div (by division, as solve6) */

@@ -97,9 +97,22 @@ typedef struct {
     double platform_radial[N_LEGS], platform_height[N_LEGS];  /* (platform_move_joints) */
 } PlatformParameters;
 
+/* A Platform's joints and gimbal axes as lanes: one array per component, the leg index
+ * last (a[k][i] = base[i][k]), the layout of the lanes_* functions, whose loops over the
+ * legs the compiler vectorises. */
+typedef struct {
+    double a[3][N_LEGS];   /* A_i, base frame, m */
+    double b[3][N_LEGS];   /* B_i, platform frame, m */
+    double gn[3][N_LEGS];  /* G_ni, base frame */
+    double gm[3][N_LEGS];  /* G_mi^B, platform frame */
+    double height;         /* m */
+} PlatformLanes;
+void platform_lanes(const Platform *p, PlatformLanes *pl);
+
 /* A Platform with its legs at the neutral pose. */
 typedef struct {
     Platform p;
+    PlatformLanes lanes;         /* p as lanes */
     double home_length[N_LEGS];  /* |L_i| at the neutral pose, m, of the nominal joints */
     double home_psi[N_LEGS];     /* psi_i at the neutral pose, rad, of the nominal joints */
     int home_bad;                /* platform_legs' code at the neutral pose (0: regular) */
@@ -130,19 +143,16 @@ typedef struct {
     double Z[3];      /* unit leg axis */
     double Rb[3];     /* R b_i, m */
     double Gm[3];     /* G_mi in the base frame */
-    double psi;       /* twist, rad (0 until platform_twists) */
+    double psi;       /* twist, rad (0 without `twist`) */
     /* twist terms: psi = atan2(s, c), s = Z . (Gm x Gn), c = Gm . Gn - zm zn */
     double GmGn[3], zm, zn, s, c;
 } LegState;
 
 /* Legs at `pose` with R given (platform_legs' degeneracy checks, without the roots):
- * fills L, length, Z, Rb, Gm; with `twist` also the twist terms and psi (the same bits as
- * platform_twists). Returns 0, or 1 + i when leg i is degenerate. */
+ * fills L, length, Z, Rb, Gm; with `twist` also the twist terms and psi (libm's atan2).
+ * Returns 0, or 1 + i when leg i is degenerate. */
 int platform_legs_state(const Platform *p, const double pose[6], const Rotation *rot,
                         LegState legs[N_LEGS], bool twist);
-
-/* The twist terms and psi of legs that platform_legs_state filled without `twist`. */
-void platform_twists(const Platform *p, LegState legs[N_LEGS]);
 
 /* Per leg the gradients of length and twist: d length_i = Z_i . dp + omega . mz_i and
  * d psi_i = a_i . dp + omega . ma_i for a pose change (dp, omega) (translation, m, and a
@@ -163,24 +173,46 @@ int platform_legs_at(const Platform *p, const double pose[6], const Rotation *ro
 void platform_gradients(const Platform *p, const Rotation *rot, const Leg legs[N_LEGS],
                         bool twist, LegGradient grad[N_LEGS]);
 
-/* platform_jacobian_at with a coupling c[i] per leg (c[i] == c for every leg: the same
- * bits as platform_jacobian_at with c); legs with c[i] != 0 must hold the twist terms. */
-void platform_jacobian_legs(const Platform *p, const Rotation *rot, const LegState legs[N_LEGS],
-                            const double c[N_LEGS], double J[N_LEGS][6]);
-
-/* Rows of d length/d pose - c d psi/d pose (pose = x y z roll pitch yaw), one pass per
- * leg, the same bits as platform_gradients then platform_jacobian_rows; with c == 0 the
- * twist terms are not used (J = d length/d pose: equal to the general form but for the
- * sign of exact zeros) and need not be filled. */
-void platform_jacobian_at(const Platform *p, const Rotation *rot, const LegState legs[N_LEGS],
-                          double c, double J[N_LEGS][6]);
-
 /* Rows of d length/d pose - c d psi/d pose (pose = x y z roll pitch yaw) from gradients. */
 void platform_jacobian_rows(const Rotation *rot, const LegGradient grad[N_LEGS], double c,
                             double J[N_LEGS][6]);
 
 /* The world angular velocity of the Euler-angle rates `rate` (rad/s). */
 void rotation_omega(const Rotation *rot, const double rate[3], double omega[3]);
+
+/* ---- the legs as lanes (lanes.c): the LegState values, vectorised over the legs ------ */
+
+/* The legs at a pose, one array per quantity (the fields of LegState but L, and 1 / |L_i|). */
+typedef struct {
+    double length[N_LEGS], inv_length[N_LEGS];
+    double Z[3][N_LEGS], Rb[3][N_LEGS], Gm[3][N_LEGS];
+    double psi[N_LEGS];  /* 0 until the twist terms are computed */
+    double GmGn[3][N_LEGS], zm[N_LEGS], zn[N_LEGS], s[N_LEGS], c[N_LEGS];
+} LegLanes;
+
+/* platform_legs_state on lanes: the same values and the same return code, but psi (with
+ * `twist`) from lanes_twists. */
+int lanes_legs(const PlatformLanes *pl, const double pose[6], const Rotation *rot,
+               LegLanes *legs, bool twist);
+
+/* The twist terms and psi of legs that lanes_legs filled without `twist`: the terms with
+ * the bits of platform_legs_state's, psi = atan2(s, c) by a branch-free atan2 within about
+ * 2 ulp (libm's is within 1; both round the exact angle, to different last bits in about a
+ * quarter of the cases). */
+void lanes_twists(const PlatformLanes *pl, LegLanes *legs);
+
+/* Rows of d length/d pose - c_i d psi/d pose, leg i with its own c_i, transposed: JT[k][i]
+ * = J[i][k], the bits of platform_gradients then platform_jacobian_rows with c = c_i (a leg
+ * with c_i == 0: d length/d pose, which differs from the general form at most in the sign
+ * of exact zeros); without `twist` every c_i must be 0 and the twist terms need not be
+ * filled. */
+void lanes_jacobian(const PlatformLanes *pl, const Rotation *rot, const LegLanes *legs,
+                    const double c[N_LEGS], bool twist, double JT[6][N_LEGS]);
+
+/* d length_i / dt = Z_i . v + omega . (R b_i x Z_i) for the pose rates `rate` (v and the
+ * Euler-angle rates): the bits of platform_state_gradients, rotation_omega and that sum. */
+void lanes_length_rates(const Rotation *rot, const LegLanes *legs, const double rate[6],
+                        double dlength[N_LEGS]);
 
 /* In-place LU with partial pivoting of A (6 x 6), solve6's pivoting and singularity test
  * (multipliers by the reciprocal pivot: equal to solve6 to rounding); then any number of
@@ -190,5 +222,12 @@ bool lu6(double A[6][6], int piv[6]);
  * (the same operations on b, in the same order). */
 bool lu6_div(double A[6][6], int piv[6]);
 void lu6_solve(const double LU[6][6], const int piv[6], const double b[6], double x[6]);
+/* lu6 of A given as its transpose T (T[c][r] = A[r][c]), e.g. lanes_jacobian's: T becomes
+ * the transpose of lu6's factors, bit for bit (the same pivots and singularity test). */
+bool lu6t(double T[6][6], int piv[6]);
+/* Two lu6_solve at once with lu6t's factors, b to x and b2 to x2: the bits of lu6_solve
+ * with lu6's factors. */
+void lu6t_solve2(const double T[6][6], const int piv[6], const double b[6], const double b2[6],
+                 double x[6], double x2[6]);
 
 #endif /* PLATFORM_H */
