@@ -13,6 +13,9 @@ _ARGUMENTS = [
     arg("data", help="measured record: CSV with a time column, or MATLAB .mat"),
     arg("--parameters", required=True, metavar="FITTED.ssv",
         help="SSP parameter values to apply (fitted.ssv that stewartsim diagnose writes)"),
+    arg("--inputs", metavar="FITTED_INPUTS.json",
+        help="input paths to apply (fitted_inputs.json that stewartsim diagnose writes when it finds one; "
+             "default: that file beside FITTED.ssv, when there is one)"),
     arg("--map", dest="map_file", help="MAP file (default: <system>/<name>.map.toml)"),
     arg("--output", help="report folder (default: results/<system>/<record stem>/validation/ of the checkout)"),
     arg("--backend", default="fmu", help="fmu (default) or a backend the system's study provides (numpy for emps)"),
@@ -27,7 +30,8 @@ def _command(args) -> str:
     from stewartsim.report.provenance import command_line
 
     argv = [args.system, args.data, "--parameters", args.parameters]
-    for option, value in (("--map", args.map_file), ("--output", args.output), ("--effects", args.effects),
+    for option, value in (("--inputs", args.inputs), ("--map", args.map_file), ("--output", args.output),
+                          ("--effects", args.effects),
                           ("--skip", args.skip), ("--segment", args.segment)):
         if value is not None:
             argv += [option, str(value)]
@@ -46,6 +50,9 @@ def _validate(args) -> int:
     model with the parameter values of FITTED.ssv (as `stewartsim diagnose` writes them
     beside its report) on the record's inputs, and report both models' errors on every
     compared signal (validation.md, validation.json, validation.png). Nothing is refitted.
+    Input paths the diagnosis found (a record column fed to an additive input with a fitted
+    gain and lag, in fitted_inputs.json beside FITTED.ssv, or --inputs) are applied from the
+    new record's column of the same name.
 
     Exit status: 0 done, 1 a run failed, 2 bad input (system, record, MAP, parameter file,
     a parameter the model does not have).
@@ -58,7 +65,7 @@ def _validate(args) -> int:
                                                                   "validation")
     val = validate_record(system, args.data, args.parameters, args.map_file, output=output, backend=args.backend,
                           effects=args.effects, skip=args.skip, segment=parse_segment(args.segment),
-                          command=_command(args))
+                          command=_command(args), inputs=args.inputs)
     for s in val.signals:
         print(f"{s.signal}: RMSE {s.rmse['nominal']:.4g} -> {s.rmse['fitted']:.4g} {s.unit} "
               f"({abs(100 * s.reduction):.1f} % {'lower' if s.reduction >= 0 else 'higher'}), fitted {s.rmse['fitted'] / max(s.noise_floor, 1e-300):.3g} x noise floor")

@@ -49,7 +49,8 @@ from stewartsim.diagnosis.simulator import SimulationFailed
 from stewartsim.errors import InputError
 
 __all__ = ["ADDITIVE_INPUT", "TYPICAL", "InputPath", "shifted", "is_path_parameter", "additive_inputs",
-           "path_effects", "InputPathSimulator", "InputPaths", "input_paths", "report_lines"]
+           "path_effects", "InputPathSimulator", "InputPaths", "input_paths", "report_lines", "fitted_paths",
+           "write_paths", "read_paths"]
 
 #: FMU input names that are additive disturbance inputs (default 0: the model unchanged)
 ADDITIVE_INPUT = re.compile(r"^disturbance\[(\d+)\]\.\w+$")
@@ -447,3 +448,57 @@ def report_lines(diag) -> list[str]:
     L += table(["column", "added at", "gain", "lag", "status"], rows) + [""]
     return L
 
+
+
+def fitted_paths(described: Sequence[Mapping], values: Mapping[str, float]) -> list[tuple[InputPath, float, float]]:
+    """The input paths of a final model: (path, gain, lag s) for each described path with a gain.
+
+    `described` are the paths as :meth:`InputPath.to_dict` gave them (``Diagnosis.input_paths``),
+    `values` the final model's parameter values (pseudo-parameters included).
+    """
+    out = []
+    for d in described:
+        p = InputPath(d["column"], d["target"], d.get("column_unit"), d.get("target_unit", "1"))
+        gain = float(values.get(p.gain_parameter, 0.0))
+        if gain != 0.0:
+            out.append((p, gain, float(values.get(p.lag_parameter, 0.0))))
+    return out
+
+
+def write_paths(paths: Sequence[tuple[InputPath, float, float]], path) -> None:
+    """``fitted_inputs.json`` beside ``fitted.ssv``: the input paths of the final model (SI), for
+    ``stewartsim validate`` (they are signals, not FMU parameters, so the .ssv cannot hold them)."""
+    from stewartsim.files import write_json
+
+    write_json(path, {"format": 1, "what": "input paths fitted by stewartsim diagnose: target(t) = gain * "
+                                            "column(t - lag), SI",
+                      "paths": [{"column": p.column, "target": p.target, "column_unit": p.column_unit,
+                                 "target_unit": p.target_unit, "gain": g, "gain_unit": p.gain_unit, "lag": lag}
+                                for p, g, lag in paths]})
+
+
+def read_paths(path) -> list[tuple[InputPath, float, float]]:
+    """The paths of a ``fitted_inputs.json`` (:func:`write_paths`); InputError naming what is wrong."""
+    import json
+    import math
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(f"input-path file {path}: cannot read it ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != 1 or not isinstance(doc.get("paths"), list):
+        raise InputError(f"input-path file {path}: not a fitted_inputs.json of format 1")
+    out = []
+    for k, d in enumerate(doc["paths"]):
+        try:
+            p = InputPath(str(d["column"]), str(d["target"]), d.get("column_unit"), str(d.get("target_unit", "1")))
+            gain, lag = float(d["gain"]), float(d.get("lag", 0.0))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"input-path file {path}, path #{k + 1}: {exc!r} (needs column, target, gain)") from None
+        if not (math.isfinite(gain) and math.isfinite(lag) and lag >= 0):
+            raise InputError(f"input-path file {path}, path #{k + 1}: gain {gain!r} and lag {lag!r} s must be "
+                             f"finite, the lag >= 0")
+        out.append((p, gain, lag))
+    return out

@@ -264,7 +264,8 @@ def run_diagnosis(system: str | Path, data: str | Path, map_file: str | Path | N
         found = [k for k in diag.final.values if is_path_parameter(k)] if diag.steps else []
         if found:
             diag.notes.append("the input paths found are signals, not FMU parameters: fitted.ssv leaves out "
-                              + ", ".join(f"`{k}`" for k in found) + " (validate does not apply them)")
+                              + ", ".join(f"`{k}`" for k in found) + "; fitted_inputs.json holds them, and "
+                              "`stewartsim validate` applies them")
     if ctx.unmapped:
         diag.notes.append("columns of the record that no MAP entry uses (not simulated, not compared; the "
                           "residual's cross-correlation with each and its rate is in the residual table as "
@@ -277,6 +278,7 @@ def run_diagnosis(system: str | Path, data: str | Path, map_file: str | Path | N
     if imports is not None:
         imports.join()      # the report needs them (and forks a figure's process: no import may be under way)
     write_fitted(diag, outdir / "fitted.ssv")
+    _write_fitted_inputs(diag, outdir / "fitted_inputs.json")
     write_report(diag, outdir, command=command, units=units, data=repo_relative(data),
                  map_file=repo_relative(mpath), backend=backend, extension=extension)
     return diag
@@ -322,6 +324,18 @@ def write_fitted(diag: Diagnosis, path: str | Path) -> Path:
     values = {k: v for k, v in (diag.steps[-1].values if diag.steps else {}).items() if not is_path_parameter(k)}
     return write_ssv({k: float(v) for k, v in sorted(values.items())}, path,
                      name=f"{diag.system} fitted: " + (" + ".join(diag.effects) or "no effect added"))
+
+
+def _write_fitted_inputs(diag: Diagnosis, path: Path) -> None:
+    """``fitted_inputs.json``: the final model's input paths (none: the file is removed, so an older
+    one never passes for this diagnosis's)."""
+    from stewartsim.diagnosis.inputs import fitted_paths, write_paths
+
+    paths = fitted_paths(getattr(diag, "input_paths", []) or [], diag.final.values if diag.steps else {})
+    if paths:
+        write_paths(paths, path)
+    elif path.exists():
+        path.unlink()
 
 
 def _input_paths(ctx: DiagnosisContext, sim, backend: str, smap, units: dict, max_lag: int):

@@ -141,8 +141,30 @@ def _signal(name: str, unit: str, y, nominal, fitted, a: int) -> SignalValidatio
     return sv
 
 
+def _with_paths(ctx, sim, inputs_file, values: dict):
+    """`sim` with the input paths of `inputs_file` (``fitted_inputs.json``) fed from the record's
+    columns; their gains and lags go into `values`. InputError naming a column the record lacks."""
+    from stewartsim.diagnosis.inputs import InputPathSimulator, read_paths
+    from stewartsim.diagnosis.simulator import FmuSimulator
+
+    paths = read_paths(inputs_file)
+    if not paths:
+        return sim
+    missing = sorted({p.column for p, _, _ in paths if p.column not in ctx.unmapped_values})
+    if missing:
+        raise InputError(f"input-path file {inputs_file} feeds column(s) {', '.join(missing)}, which the record "
+                         f"does not have beside its mapped ones (it has: {', '.join(ctx.unmapped) or 'none'})")
+    driven_inputs = {k: np.asarray(v, dtype=float) for k, v in ctx.inputs.items()}
+    driven_inputs.update({p.target: np.zeros(ctx.time.size) for p, _, _ in paths})
+    driven = FmuSimulator(ctx.system_dir, driven_inputs, list(sim.outputs), time=ctx.time, parameters=ctx.initial)
+    for p, gain, lag in paths:
+        values[p.gain_parameter], values[p.lag_parameter] = gain, lag
+    return InputPathSimulator(sim, driven, [p for p, _, _ in paths], ctx.unmapped_values, ctx.time)
+
+
 def validate_record(system, data, parameters, map_file=None, *, output=None, backend: str = "fmu",
-                    effects=None, skip: float | None = None, segment=None, command: str = "") -> Validation:
+                    effects=None, skip: float | None = None, segment=None, command: str = "",
+                    inputs=None) -> Validation:
     """Run the nominal and the fitted model on a record and report both models' errors.
 
     Parameters
@@ -167,6 +189,10 @@ def validate_record(system, data, parameters, map_file=None, *, output=None, bac
         Only the record's rows with ``start <= time < stop``, s.
     command : str
         Written into the report.
+    inputs : str or Path, optional
+        The fitted input paths (``fitted_inputs.json`` of ``stewartsim diagnose``), fed from
+        the record's columns of the same names; default the file of that name beside
+        `parameters` when there is one. Needs the fmu backend.
 
     Raises
     ------
@@ -186,6 +212,14 @@ def validate_record(system, data, parameters, map_file=None, *, output=None, bac
     values = read_parameters(parameters)
     ctx, smap = _context(sdir, data, mpath, library, segment)
     sim = _simulator(ctx, backend, load_extension(ctx))
+    beside = Path(parameters).with_name("fitted_inputs.json")
+    inputs = Path(inputs) if inputs is not None else beside if beside.exists() else None
+    if inputs is not None:
+        if backend != "fmu":
+            raise InputError(f"input paths ({inputs}) need the fmu backend, not {backend!r}")
+        if not inputs.exists():
+            raise InputError(f"input-path file {inputs} does not exist")
+        sim = _with_paths(ctx, sim, inputs, values)
     unknown = [k for k in values if not sim.supports(k)]
     if unknown:
         raise InputError(f"parameter file {parameters}: the model of {ctx.name!r} has no parameter "

@@ -194,6 +194,32 @@ def test_an_extra_emps_drive_column_is_named_with_its_gain(require_fmus, emps_da
     text = (tmp_path / "report" / "diagnosis.md").read_text()
     assert "## Input paths" in text and "column `aux` added at controller.disturbance[1].drive" in text
     assert "@aux" not in (tmp_path / "report" / "fitted.ssv").read_text()
+    _check_validate_applies_the_path(tmp_path, diag)
+
+
+def _check_validate_applies_the_path(tmp_path, diag):
+    """fitted_inputs.json holds the path; validate applies it to a new record (another excitation and
+    noise seed) from that record's column: the fitted model at the noise floor, the nominal far off."""
+    import json
+
+    from stewartsim.diagnosis.validate import validate_record
+    from stewartsim.errors import InputError
+
+    doc = json.loads((tmp_path / "report" / "fitted_inputs.json").read_text())
+    (p,) = doc["paths"]
+    assert (p["column"], p["target"]) == ("aux", "controller.disturbance[1].drive")
+    assert p["gain"] == pytest.approx(diag.estimate("input_aux_to_controller_disturbance_1_drive")[0], rel=1e-12)
+    new = tmp_path / "new"
+    csv, mp = _emps_case(new, 5000, 0.6, "controller.disturbance[1].drive", seed=8)
+    val = validate_record("emps", csv, tmp_path / "report" / "fitted.ssv", mp)
+    for s in val.signals:
+        assert s.rmse["fitted"] <= 1.5 * s.noise_floor, (s.signal, s.rmse, s.noise_floor)
+    drive = next(s for s in val.signals if s.signal.endswith("drive"))
+    assert drive.rmse["nominal"] > 10 * drive.rmse["fitted"], drive.rmse
+    bad = tmp_path / "bad_inputs.json"
+    bad.write_text(json.dumps({**doc, "paths": [{**p, "column": "nope"}]}))
+    with pytest.raises(InputError, match="nope"):
+        validate_record("emps", csv, tmp_path / "report" / "fitted.ssv", mp, inputs=bad)
 
 
 @pytest.mark.slow
