@@ -341,6 +341,8 @@ def _fit_candidates(eng: Engine, current: Evaluation, to_fit: list[Candidate]):
                 continue
             tests = acceptance.compare(eng, current, ev, e.size)
             c.estimate = tuple(float(x) for x in ev.model.effects[e.name])
+            if all(x == e.off for x in c.estimate):  # the gain is the other effects' refit, not this one
+                tests["reasons"] = list(tests["reasons"]) + [f"its fit leaves it off ({e.off:g})"]
             c.train_ratio, c.heldout_improvement = tests["train_ratio"], tests["improvement"]
             c.heldout_t, c.delta_bic = tests["t"], tests["delta_bic"]
             c.status = ("rejected: " + "; ".join(tests["reasons"])) if tests["reasons"] else "passes"

@@ -464,10 +464,14 @@ class Engine:
         return [Slot("eff", name, j, e.step, e.bounds[0], e.bounds[1], e.resolution) for j in range(e.size)]
 
     def slots_of(self, model: Model, free: str | None = None) -> list[Slot]:
-        """Calibrations and the effects of `model`; discrete ones only for the effect `free`."""
+        """Calibrations and the effects of `model`; discrete ones only for the effect `free`, or for
+        every effect when `free` is discrete itself (a second delay beside one fitted: the two
+        whole-period lags are searched together, not the first held where the second cannot
+        correct it)."""
         slots = self.cal_slots()
+        every = free is not None and free in self.lib and self.lib[free].resolution > 0
         for nm in model.effects:
-            slots += self.effect_slots(nm, fixed_discrete=(nm != free))
+            slots += self.effect_slots(nm, fixed_discrete=(nm != free and not every))
         return slots
 
     def present(self, name: str, model: Model) -> bool:

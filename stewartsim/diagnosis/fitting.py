@@ -108,7 +108,8 @@ def fit(eng: Engine, model0: Model, slots: list[Slot]) -> Evaluation | None:
     A discrete slot walks its grid (whole multiples of its resolution) from the
     start value with the others held, downhill until the cost rises; the continuous
     slots are then fitted at the grid value found, and the grid neighbours are
-    checked again with them (until neither is better).
+    checked again with them (until neither is better); several discrete slots walk in
+    turn until none moves.
     """
     cont = [s for s in slots if s.resolution == 0]
     disc = [s for s in slots if s.resolution > 0]
@@ -155,13 +156,16 @@ def fit(eng: Engine, model0: Model, slots: list[Slot]) -> Evaluation | None:
         info = {"jac": None, "mse": cost(model), "nfev": 0}
     else:
         model, info = lsq(eng, model, cont)
-    for _ in range(3 if disc and cont else 0):
+    for _ in range(3 if disc and (cont or len(disc) > 1) else 0):  # until neither moves (two lags: together)
         before = [model.get(s) for s in disc]
         for s in disc:
             model = walk(model, s)
         if [model.get(s) for s in disc] == before:
             break
-        model, info = lsq(eng, model, cont)
+        if cont:
+            model, info = lsq(eng, model, cont)
+    if not cont and len(disc) > 1:
+        info = {"jac": None, "mse": cost(model), "nfev": 0}
     ev = eng.evaluate(model)
     if ev is not None:
         ev.fit_info = {"info": info, "cont": cont, "disc": disc, "profile": profile}
