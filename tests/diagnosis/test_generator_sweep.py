@@ -164,8 +164,9 @@ def found_marked(d, hidden, visibility, tol=0.10) -> str:
 
     A hidden effect is accounted for when it is named within `tol`, or when a named effect is
     one the report says this record cannot tell it from (then the magnitude is in the other
-    effect's units and only the fit is checked: nothing left unexplained). Nothing else may be
-    named. A hidden effect below :data:`VISIBLE` noise floors is not in the record: then only
+    effect's units and only the fit is checked: the residual at its noise floor, nothing left
+    unexplained). Two hidden effects the record cannot tell apart, named as one of them, are
+    accounted for the same way (the named one carries both). Nothing else may be named. A hidden effect below :data:`VISIBLE` noise floors is not in the record: then only
     naming something else fails.
     """
     named, alike = set(d.effects), look_alikes(d)
@@ -178,12 +179,17 @@ def found_marked(d, hidden, visibility, tol=0.10) -> str:
     if missing or extra:
         return f"named {sorted(named)}, hidden {sorted(hidden)} ({d.stop_reason})"
     for h, value in hidden.items():
-        if h in named:
+        # a named hidden effect that also stands in for another hidden one carries both: its own
+        # magnitude cannot be checked, only that the model explains the record
+        absorbs = any(h in v for k, v in stand_in.items() if k != h and k not in named)
+        if h in named and not absorbs:
             est = float(np.atleast_1d(d.estimate(h))[0])
             if abs(est - value) > tol * abs(value):
                 return f"{h}: {est:.6g} for {value:.6g}"
     if any(h not in named for h in hidden) and d.unexplained:
         return f"named a look-alike, but left {[u.signal for u in d.unexplained]} unexplained"
+    if any(h not in named for h in hidden) and "noise floor" not in d.stop_reason:
+        return f"named a look-alike, but the residual is not at its noise floor ({d.stop_reason})"
     return ""
 
 
@@ -246,3 +252,29 @@ def test_sweep_tank_clean_record_adds_nothing(require_fmus):
     require_fmus("InverseKinematics", "CouplingCompensator", "MotionController", "ActuatorServo", "ForwardKinematics")
     _, d = tank_case({}, int(rng_for("tank-clean").integers(0, 2 ** 31)), TANK_LIB)
     assert d.effects == [], f"STEWARTSIM_SWEEP_SEED={MASTER}: clean record: added {d.effects}"
+
+
+class _Named:
+    """A stand-in for a Diagnosis: what the sweep's check reads."""
+
+    def __init__(self, estimates, notes=(), stop="the residual is at its noise floor", unexplained=()):
+        self.effects, self._est = list(estimates), dict(estimates)
+        self.notes, self.stop_reason, self.unexplained = list(notes), stop, list(unexplained)
+
+    def estimate(self, name):
+        return (self._est[name],)
+
+
+def test_found_marked_counts_only_what_the_report_backs():
+    """The check names misses: a wrong magnitude, an extra effect, a look-alike the report does not
+    pair with the hidden one, or one that leaves the residual above its floor."""
+    tied = ["a and b cannot be told apart on this record: both pass"]
+    assert found_marked(_Named({"a": 1.05}), {"a": 1.0}, 10.0) == ""
+    assert "a:" in found_marked(_Named({"a": 1.2}), {"a": 1.0}, 10.0)
+    assert "named" in found_marked(_Named({"a": 1.0, "c": 0.1}), {"a": 1.0}, 10.0)
+    assert found_marked(_Named({"b": 3.0}, tied), {"a": 1.0}, 10.0) == ""        # a stand-in the report names
+    assert "named" in found_marked(_Named({"b": 3.0}), {"a": 1.0}, 10.0)       # ... and one it does not
+    assert "noise floor" in found_marked(_Named({"b": 3.0}, tied, stop="nothing more helps"), {"a": 1.0}, 10.0)
+    assert found_marked(_Named({"a": 2.0}, tied), {"a": 1.0, "b": 1.0}, 10.0) == ""  # the pair, named as one
+    assert found_marked(_Named({}), {"a": 1.0}, 1.0) == ""                    # below the record's floor
+    assert "does not show" in found_marked(_Named({"c": 1.0}), {"a": 1.0}, 1.0)
