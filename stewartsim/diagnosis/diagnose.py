@@ -176,6 +176,7 @@ def diagnose(simulator: Simulator, measured: Mapping[str, np.ndarray], library: 
             steps.append(step_result(eng, len(steps), "effect", ev, effect=library[c.effect], ci=ci,
                                      screening=cands, tests=tests, equivalents=equivalents, extension=extension))
             current = _recheck(eng, current, c.effect, ci, steps, extension)
+        current = _simplify(eng, current, steps, extension)
         left = acceptance.unexplained(eng, current)
         found = fit_terms(eng, current, [u.signal for u in left], terms)  # data-driven terms (terms.py)
         eng.set_phase("report")
@@ -604,6 +605,55 @@ def _recheck(eng: Engine, current: Evaluation, added: str, ci: dict, steps: list
             step.heldout_improvement, step.heldout_t = -back["improvement"], -back["t"]
             step.delta_bic = -back["delta_bic"]
             steps.append(step)
+    return current
+
+
+def _simplify(eng: Engine, current: Evaluation, steps: list, extension) -> Evaluation:
+    """Two effects of the model that one look-alike of theirs explains as well: replaced by it.
+
+    After a sparse screening only (``eng.lookalike_pairs``). For two effects of the final model
+    that are look-alikes of each other, or share one, each common look-alike not in the model
+    (at most four) is fitted in their place; when the two fail the acceptance tests against the
+    one (they do not pay for their extra parameters), the model takes the one: a removal step
+    for each of the two and an effect step for it (a leg's joint height, not its joint radius
+    plus its length offset).
+    """
+    pairs = getattr(eng, "lookalike_pairs", set())
+    if not pairs:
+        return current
+    lib = eng.lib
+
+    def near(n):
+        return {x for p in pairs if n in p for x in p} - {n}
+
+    names = [n for n in current.model.effects if lib[n].resolution == 0]
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            if b not in near(a) and not near(a) & near(b):
+                continue
+            for c in sorted((near(a) | near(b)) - set(current.model.effects))[:4]:
+                if lib[c].resolution > 0:
+                    continue
+                eng.set_phase(f"simplify {a} + {b} -> {c}")
+                m = current.model.copy()
+                del m.effects[a], m.effects[b]
+                m.effects[c] = fitting.initial(lib[c], Candidate(effect=c))
+                ev = fitting.fit(eng, m, eng.slots_of(m, free=c))
+                if ev is None:
+                    continue
+                back = acceptance.compare(eng, ev, current, lib[a].size + lib[b].size - lib[c].size)
+                if not back["reasons"]:
+                    continue
+                for gone in (a, b):
+                    step = step_result(eng, len(steps), "removal", ev, screening=[], extension=extension)
+                    step.effect, step.title = gone, f"{lib[gone].title} removed"
+                    step.reason = f"{c} alone explains the record as well as {a} + {b}: " + "; ".join(back["reasons"])
+                    steps.append(step)
+                steps.append(step_result(eng, len(steps), "effect", ev, effect=lib[c], ci=fitting.intervals(eng, ev),
+                                         screening=[], extension=extension))
+                eng.notes.append(f"{a} + {b} replaced by {c}, their look-alike: one effect explains the record as "
+                                 f"well as the two (" + "; ".join(back["reasons"]) + ")")
+                return _simplify(eng, ev, steps, extension)
     return current
 
 

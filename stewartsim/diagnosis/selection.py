@@ -269,6 +269,8 @@ def select(eng: Engine, ev: Evaluation, cands: list[Candidate], perp: Mapping[st
     # a look-alike is fitted beside its pick (the closed-loop fit, not the linear column, tells them
     # apart: a backlash beside a Coulomb friction, an offset the pick reaches only at its bound)
     eng.alternatives = {o: lead for o, lead in grouped.items() if lead in shortlist}
+    pairs = getattr(eng, "lookalike_pairs", set())  # every look-alike pair of the diagnosis (its last step)
+    eng.lookalike_pairs = pairs | {frozenset((o, lead)) for o, lead in grouped.items()}
     shortlist.update(eng.alternatives)
     for n in names:
         if n in shortlist:
