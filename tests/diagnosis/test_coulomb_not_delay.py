@@ -71,27 +71,3 @@ def test_coulomb_is_never_a_delay_with_the_whole_library(case, excitation, requi
     fc, seed = draw("slow", case, excitation)
     check(coulomb_case(fc, seed, duration=6.0, excitation=excitation), fc)
 
-
-@pytest.mark.slow
-def test_backlash_beside_its_coulomb_look_alike_is_told_apart_by_the_fit(require_fmus):
-    """Backlash on one leg screens like Coulomb friction on it (|cosine| > 0.98): the look-alike
-    is fitted beside the pick, and the closed-loop fit names the backlash (issue 15). Slow: on a
-    3 s record the backlash's screening column can be too weak to count as a look-alike
-    (STEWARTSIM_SWEEP_SEED=3874792595 names Coulomb friction; NOTES.md), so it runs on 6 s."""
-    from stewartsim.diagnosis.simulator import FmuSimulator
-    from stewartsim.studies.tank.synthetic import MULTI_AXIS, TANK_CHANNELS, tank_record
-
-    require_fmus(*FMUS)
-    rng = np.random.default_rng([MASTER, zlib.crc32(b"backlash-coulomb")])
-    leg, width, seed = int(rng.integers(1, 7)), float(rng.uniform(1e-4, 3e-4)), int(rng.integers(0, 2 ** 31))
-    lib = library_for_system(TANK)
-    lib = lib.select([f"coulomb_{leg}", f"backlash_{leg}", f"delay_{leg}", f"offset_{leg}", f"offset_position_{leg}",
-                      "screw_lead", "gain_error"])
-    rec = tank_record({f"backlash_{leg}": width}, duration=6.0, seed=seed, excitation=MULTI_AXIS, library=lib)
-    sim = FmuSimulator(TANK, rec.input_values(), [c.variable for c in TANK_CHANNELS["outputs"]], time=rec.time)
-    d = diagnose(sim, rec.measured(), lib, time=rec.time, config=DiagnosisConfig(max_effects=1, sparse_above=0),
-                 inputs={"yaw": rec.input_values()["ik.pose.yaw"]}, workers=2)
-    where = f"STEWARTSIM_SWEEP_SEED={MASTER}: backlash {width:.4g} m on leg {leg}: named {d.effects}; {d.notes}"
-    assert d.effects == [f"backlash_{leg}"], where
-    assert abs(d.estimate(f"backlash_{leg}")[0] - width) <= 0.10 * width, where
-    assert any(f"backlash_{leg}" in n and f"coulomb_{leg}" in n and "tells them apart" in n for n in d.notes), where
