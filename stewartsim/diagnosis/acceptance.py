@@ -191,9 +191,27 @@ def n_params(eng: Engine, model: Model) -> int:
     return len(eng.cals) + sum(eng.lib[n].size for n in model.effects)
 
 
+def unbiased(r: np.ndarray, alpha: float) -> bool:
+    """True when the mean of `r` is within the two-sided `alpha` band of zero for white samples.
+
+    Ljung-Box demeans the residual, so a constant bias plus white noise passes it; this is the
+    other half of "white": |mean| <= z(1 - alpha/2) std / sqrt(n).
+    """
+    from scipy.stats import norm
+
+    r = np.asarray(r, dtype=float)
+    sd = float(np.std(r))
+    if r.size < 2:
+        return True
+    if sd == 0.0:
+        return float(np.mean(r)) == 0.0
+    return abs(float(np.mean(r))) <= float(norm.ppf(1.0 - alpha / 2.0)) * sd / np.sqrt(r.size)
+
+
 def white(eng: Engine, ev: Evaluation) -> bool:
-    """True when every train residual passes Ljung-Box (p > alpha)."""
-    return all(ljung_box(ev.r[s][eng.skip:eng.ntr], eng.cfg.lags).pvalue > eng.cfg.alpha for s in eng.signals)
+    """True when every train residual passes Ljung-Box (p > alpha) and has no bias (:func:`unbiased`)."""
+    return all(ljung_box(ev.r[s][eng.skip:eng.ntr], eng.cfg.lags).pvalue > eng.cfg.alpha
+               and unbiased(ev.r[s][eng.skip:eng.ntr], eng.cfg.alpha) for s in eng.signals)
 
 
 def at_noise_floor(eng: Engine, ev: Evaluation) -> bool:
@@ -210,7 +228,8 @@ def unexplained(eng: Engine, ev: Evaluation) -> list[Unexplained]:
         r = eng.y[s] - ev.outputs[s]
         lb = ljung_box(r, eng.cfg.lags)
         e = rmse(eng.y[s], ev.outputs[s])
-        if lb.pvalue > eng.cfg.alpha or e <= eng.cfg.noise_factor * eng.noise[s]:
+        if (lb.pvalue > eng.cfg.alpha and unbiased(r[eng.skip:], eng.cfg.alpha)) \
+                or e <= eng.cfg.noise_factor * eng.noise[s]:
             continue
         bins = residual_bins(r, v, q)
         cc = cross_correlation(r, eng.inputs, eng.cfg.max_lag, eng.dt) if eng.inputs else {}
