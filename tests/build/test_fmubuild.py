@@ -17,7 +17,7 @@ def _files(name):
     ("Trajectory", set()),
     ("ActuatorServo", set()),
     ("RotaryMotionController", set()),
-    ("InverseKinematics", {"platform.c", "platform.h", "geometry.h", "vec3.h"}),
+    ("InverseKinematics", {"platform.c", "platform.h", "geometry.h", "vec3.h", "lanes.c"}),
     ("CouplingCompensator", {"platform.c", "platform.h", "geometry.h", "vec3.h"}),
     ("RspsInverseKinematics", {"platform.c", "platform.h", "rsps.c", "rsps.h", "vec3.h"}),
 ])
@@ -38,7 +38,8 @@ def test_sources_cmake_lists_the_c_files_and_their_folders():
     text = fmubuild._sources_cmake(comp, ROOT)
     kinematics = (ROOT / "components" / "common" / "kinematics").resolve()
     model = (ROOT / "components" / "ForwardKinematics" / "model.c").resolve()
-    assert f'set(MODEL_SOURCES "{model.as_posix()};{(kinematics / "platform.c").as_posix()}")' in text
+    assert (f'set(MODEL_SOURCES "{model.as_posix()};{(kinematics / "platform.c").as_posix()};'
+            f'{(kinematics / "lanes.c").as_posix()}")') in text
     assert f'set(MODEL_INCLUDE_DIRS "{kinematics.as_posix()}")' in text
 
 
