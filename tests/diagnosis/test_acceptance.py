@@ -82,3 +82,30 @@ def test_a_residual_left_is_described_by_its_signature():
 def test_signal_errors_of_a_perfect_fit():
     e = acceptance.signal_errors("y", U, U, None)
     assert e.rmse == 0.0 and e.relative_error == 0.0 and e.fit == pytest.approx(100.0)
+
+
+def test_unbiased_rejects_a_constant_bias_that_ljung_box_passes():
+    rng = np.random.default_rng(3)
+    noise = rng.standard_normal(3000)
+    bias = 0.2 + noise   # 11 standard errors of the mean: Ljung-Box demeans and sees white noise
+    assert acceptance.ljung_box(bias, 20).pvalue > 0.05
+    assert not acceptance.unbiased(bias, 0.05)
+    assert acceptance.unbiased(noise - noise.mean() + 0.5 * 1.96 / np.sqrt(noise.size), 0.05)
+    # the band is z(1 - alpha/2) std / sqrt(n): just inside and just outside it
+    z = 1.959963984540054 * np.std(noise) / np.sqrt(noise.size)
+    centred = noise - noise.mean()
+    assert acceptance.unbiased(centred + 0.99 * z, 0.05) and not acceptance.unbiased(centred + 1.01 * z, 0.05)
+    assert acceptance.unbiased(np.zeros(10), 0.05) and not acceptance.unbiased(np.full(10, 1e-9), 0.05)
+
+
+def test_a_biased_residual_is_not_white_and_above_its_floor_is_unexplained():
+    rng = np.random.default_rng(4)
+    noise = SIGMA * rng.standard_normal(T.size)
+    for bias, left in ((0.3 * SIGMA, []), (3.0 * SIGMA, ["m.y"])):   # an offset the model lacks
+        eng = engine(U + bias + noise)
+        ev = eng.evaluate(model())
+        assert acceptance.ljung_box(ev.r["m.y"][eng.skip:eng.ntr], eng.cfg.lags).pvalue > eng.cfg.alpha
+        assert not acceptance.white(eng, ev)
+        # at 0.3 sigma the RMSE is within the noise factor of the floor: white or not, nothing is left
+        assert [u.signal for u in acceptance.unexplained(eng, ev)] == left
+        assert acceptance.white(eng, eng.evaluate(model(offset=bias)))
