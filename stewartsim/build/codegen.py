@@ -64,7 +64,10 @@ that begin with ``effect =``), a table or a list of tables::
 (of the magnitude) are required, SI. Optional: ``coefficient`` (default 1; "reciprocal": the
 parameter is 1 / magnitude, 0 at 0, e.g. a quantum given as pulses per metre), ``unit`` (of
 the magnitude, default the variable's), ``resolution``, ``tier``, ``requires``, ``evidence``
-("velocity_sign" or "lag": what tells it from a look-alike), ``shared`` (an array: also one
+("velocity_sign" or "lag": what tells it from a look-alike; "staircase": a quantum that rounds
+the output ``signal`` names, searched by the residual's match to the staircase it leaves),
+``signal`` (with "staircase": an output of the model, ``{i}`` for each element of an array,
+e.g. ``"command[{i}].position"``; the side file lists the elements as ``signals``), ``shared`` (an array: also one
 candidate moving every element together, default true) and ``models`` (a mark in a shared
 include applies to these models only). :func:`effect_marks` lists them (the build packs them
 as ``extra/org.stewartsim/effects.json`` into the FMU); they change neither the model
@@ -97,6 +100,8 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
+
+from stewartsim.build.marks import check_marks, fail as _fail, resolve_signals
 
 __all__ = ["UNITS", "Variable", "Variant", "Component", "load_component", "variants",
            "size_value", "generate_header", "model_description_xml", "build_description_xml",
@@ -207,14 +212,8 @@ class Component:
         raise KeyError(name)
 
 
-def _fail(path: Path, where: str, message: str):
-    raise ValueError(f"{path}: {where}: {message}")
-
 
 _VARIANT_KEYS = {"name", "description", "units"}
-_MARK_KEYS = {"name", "step", "bounds", "coefficient", "unit", "resolution", "tier", "requires", "evidence",
-              "shared", "models"}
-_EVIDENCE = ("", "velocity_sign", "lag")
 #: a line that holds an effect mark (left out of the instantiation token)
 _MARK_LINE = re.compile(r"^\s*effect\s*=.*$\n?", re.M)
 _SIZE_NAME = re.compile(r"[A-Z][A-Z0-9_]*\Z")
@@ -491,47 +490,10 @@ def load_component(folder: str | Path, variant: str | None = None) -> Component:
         where = f"variable #{k + 1} ({entry.get('name', '?')})"
         comp.variables += _expand(p, where, entry, comp, substitution, names, vrs)
         if "effect" in entry:
-            comp.marks += _marks(p, where, entry, comp, substitution)
+            comp.marks += check_marks(p, where, entry, comp, substitution)
+    for m in comp.marks:
+        resolve_signals(m, comp)
     return comp
-
-
-def _marks(path: Path, where: str, entry: dict, comp: Component, substitution: dict[str, str]) -> list[dict]:
-    """The checked effect marks of one ``[[variable]]`` entry that apply to `comp` (see the module docstring)."""
-    raw = entry["effect"]
-    marks = raw if isinstance(raw, list) else [raw]
-    out = []
-    for m in marks:
-        if not isinstance(m, dict):
-            _fail(path, where, f"effect must be a table or a list of tables, got {m!r}")
-        extra = sorted(set(m) - _MARK_KEYS)
-        if extra:
-            _fail(path, where, f"effect: unknown key(s) {extra}; a mark has {sorted(_MARK_KEYS)}")
-        for key in ("name", "step", "bounds"):
-            if key not in m:
-                _fail(path, where, f"effect: missing key {key!r}")
-        if entry["causality"] != "parameter" or entry["type"] == "Boolean":
-            _fail(path, where, "effect: only Float64 and Int32 parameters can be effects")
-        b = m["bounds"]
-        if (not isinstance(b, list) or len(b) != 2 or not all(isinstance(x, (int, float)) for x in b)
-                or not b[0] <= 0.0 <= b[1] or not b[0] < b[1]):
-            _fail(path, where, f"effect: bounds must be [lower, upper] around 0 (off), got {b!r}")
-        if not (isinstance(m["step"], (int, float)) and m["step"] > 0):
-            _fail(path, where, f"effect: step must be > 0, got {m['step']!r}")
-        coef = m.get("coefficient", 1.0)
-        if coef != "reciprocal" and not (isinstance(coef, (int, float)) and coef != 0):
-            _fail(path, where, f"effect: coefficient must be a non-zero number or 'reciprocal', got {coef!r}")
-        if m.get("evidence", "") not in _EVIDENCE:
-            _fail(path, where, f"effect: evidence must be one of {_EVIDENCE[1:]}, got {m['evidence']!r}")
-        if "models" in m and (comp.base or comp.name) not in m["models"]:
-            continue
-        unit = m.get("unit", entry.get("unit") or "1")
-        out.append({"name": str(m["name"]), "parameter": entry["name"], "size": size_value(entry.get("size", 0), comp.sizes),
-                    "unit": substitution.get(unit, unit), "coefficient": coef, "step": float(m["step"]),
-                    "bounds": [float(b[0]), float(b[1])], "resolution": float(m.get("resolution", 0.0)),
-                    "tier": int(m.get("tier", 1)), "requires": list(m.get("requires", [])),
-                    "evidence": m.get("evidence", ""), "shared": bool(m.get("shared", True)),
-                    "description": entry.get("description", "")})
-    return out
 
 
 def effect_marks(comp: Component) -> dict:
@@ -543,7 +505,8 @@ def effect_marks(comp: Component) -> dict:
         ``{"format": 1, "model": name, "effects": [mark, ...]}``; each mark has ``name``,
         ``parameter`` (the FMI name, ``{i}`` for an array's element), ``size`` (0 for a
         scalar), ``unit``, ``coefficient``, ``step``, ``bounds``, ``resolution``, ``tier``,
-        ``requires``, ``evidence``, ``shared`` and ``description``, SI.
+        ``requires``, ``evidence``, ``shared`` and ``description`` (and ``signals`` for a
+        staircase), SI.
     """
     return {"format": 1, "model": comp.name, "effects": [dict(m) for m in comp.marks]}
 

@@ -70,13 +70,15 @@ unit = SI value * scale), ``parameters`` (table ``parameter -> coefficient`` or
 role is bound to), ``instances`` (roles bound for this entry only, over the file's
 ``[instances]``), ``legs`` (list of actuator numbers, default ``[1]``), ``per_leg`` (one
 component per leg instead of one shared magnitude), ``step``, ``bounds``, ``resolution``,
-``requires``, ``tier``, ``signature``, ``description``, ``evidence``. Unknown keys are errors.
+``requires``, ``tier``, ``signature``, ``description``, ``evidence``, ``signals``. Unknown keys are errors.
 
 Without ``[candidates] marked = true`` the ``[[effect]]`` entries are the whole library (a
 narrowing of what the FMUs can express); with it they come first and replace a marked
 candidate of the same name (a grouping), and the marked ones follow. A system without an
 ``effects.toml`` gets every marked candidate. ``evidence`` ("velocity_sign", "lag") says
-what tells an effect from a look-alike (:mod:`stewartsim.diagnosis.selection`).
+what tells an effect from a look-alike (:mod:`stewartsim.diagnosis.selection`); "staircase"
+(a quantum that rounds the outputs ``signals`` name) says how its magnitude is searched
+(:mod:`stewartsim.diagnosis.staircase`).
 
 SI inside; ``display_unit`` only reaches the reports.
 
@@ -132,7 +134,7 @@ _ROLE_RE = re.compile(r"\{(\w+)\}")
 
 _EFFECT_KEYS = {"name", "template", "title", "unit", "display_unit", "display_scale", "parameters", "legs",
                 "per_leg", "step", "bounds", "resolution", "requires", "tier", "signature", "description", "off",
-                "instances", "evidence"}
+                "instances", "evidence", "signals"}
 _CANDIDATE_KEYS = {"marked", "instances", "legs", "exclude"}
 _SETTINGS = {"train_fraction", "position", "velocity", "max_effects", "alpha", "min_improvement", "initial",
              "study", "skip", "test_fraction", "sparse_above", "sparse_atoms", "group_cosine"}
@@ -235,7 +237,11 @@ class Effect:
     template : str or None
     evidence : str
         What tells the effect from a look-alike in the residual: "velocity_sign" (a step at
-        each velocity reversal: Coulomb friction, backlash), "lag" (a delay), or "".
+        each velocity reversal: Coulomb friction, backlash), "lag" (a delay), "staircase"
+        (a quantum that rounds `signals`: its magnitude is searched, not fitted), or "".
+    signals : tuple of str
+        With "staircase": the outputs (``instance.variable``) it rounds, one per leg,
+        recorded as they are before the rounding while the effect is off.
     """
 
     name: str
@@ -254,6 +260,7 @@ class Effect:
     display_scale: float = 1.0
     template: str | None = None
     evidence: str = ""
+    signals: tuple[str, ...] = ()
 
     @property
     def size(self) -> int:
@@ -442,8 +449,13 @@ def check_effect(effect: Effect) -> Effect:
         raise InputError(where + f"tier must be an integer >= 1, got {effect.tier!r}")
     if effect.resolution < 0 or not math.isfinite(effect.resolution):
         raise InputError(where + f"resolution must be >= 0, got {effect.resolution!r}")
-    if effect.evidence not in ("", "velocity_sign", "lag"):
-        raise InputError(where + f"evidence must be 'velocity_sign', 'lag' or '', got {effect.evidence!r}")
+    if effect.evidence not in ("", "velocity_sign", "lag", "staircase"):
+        raise InputError(where + f"evidence must be 'velocity_sign', 'lag', 'staircase' or '', got {effect.evidence!r}")
+    if (effect.evidence == "staircase") != bool(effect.signals):
+        raise InputError(where + "evidence = 'staircase' and signals (the outputs it rounds) go together, got "
+                         f"evidence {effect.evidence!r} and signals {list(effect.signals)!r}")
+    if effect.evidence == "staircase" and effect.size != 1:
+        raise InputError(where + f"a staircase effect has one magnitude (the quantum), got {effect.size}")
     for comp in effect.components:
         for p, coef in comp.coefficients.items():
             check_parameter_name(p, where)
@@ -560,7 +572,7 @@ def effect_from_spec(spec: Mapping, where: str = "", *, instances: Mapping[str, 
         description=str(merged.get("description", "")),
         display_unit=str(merged.get("display_unit", merged.get("unit", ""))),
         display_scale=_finite(merged.get("display_scale", 1.0), "display_scale", where), template=tname,
-        evidence=str(merged.get("evidence", "")))
+        evidence=str(merged.get("evidence", "")), signals=tuple(str(x) for x in merged.get("signals", ())))
     return check_effect(effect)
 
 

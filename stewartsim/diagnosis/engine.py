@@ -293,6 +293,8 @@ class Engine:
         self.current_model: Model | None = None
         self.start_moves: dict[str, dict] = {}
         self.sparse_support: list[tuple[str, float]] = []   # the last sparse screening's picks (selection.select)
+        self.searched: dict[str, float] = {}   # staircase effect -> the quantum its search found (staircase.search)
+        self.searched_ci: dict[str, tuple[float, float]] = {}   # ... and its 95 % interval
         self.cache: OrderedDict = OrderedDict()
         self.ahead: OrderedDict = OrderedDict()   # runs made ahead of being asked for, not counted yet (run_many)
         self.n_sims = 0
@@ -457,9 +459,10 @@ class Engine:
                 for j, c in enumerate(self.cals)]
 
     def effect_slots(self, name: str, fixed_discrete: bool) -> list[Slot]:
-        """The slots of effect `name`; none for an effect with a resolution when `fixed_discrete`."""
+        """The slots of effect `name`; none for an effect with a resolution when `fixed_discrete`, nor for a
+        staircase (its quantum is searched, :mod:`~stewartsim.diagnosis.staircase`, and held)."""
         e = self.lib[name]
-        if fixed_discrete and e.resolution > 0:
+        if (fixed_discrete and e.resolution > 0) or e.evidence == "staircase":
             return []
         return [Slot("eff", name, j, e.step, e.bounds[0], e.bounds[1], e.resolution) for j in range(e.size)]
 

@@ -3,7 +3,9 @@
 Continuous slots are fitted by ``scipy.optimize.least_squares`` (trf, bounds) on the
 weighted train residual; a slot with a resolution (a delay in whole controller periods)
 walks its grid with the others held (:func:`fit`). A scalar, continuous, strongly nonlinear
-effect gets a better start by a scan first (:func:`scan`).
+effect gets a better start by a scan first (:func:`scan`). A staircase effect (a quantum) is not
+fitted: it is held at the value its search found (:func:`searched`,
+:mod:`stewartsim.diagnosis.staircase`).
 
 Confidence intervals (:func:`intervals`): ``cov = s^2 (J^T J)^-1 N / N_eff`` with J the
 Jacobian of the weighted train residual at the optimum, ``s^2`` the residual variance and
@@ -27,7 +29,7 @@ from stewartsim.diagnosis.result import Candidate
 if TYPE_CHECKING:
     from stewartsim.diagnosis.engine import Engine, Evaluation
 
-__all__ = ["Z95", "CHI2_1_95", "lsq", "fit", "intervals", "scan", "initial"]
+__all__ = ["Z95", "CHI2_1_95", "lsq", "fit", "intervals", "searched", "scan", "initial"]
 
 #: two-sided 95 % quantile of the standard normal
 Z95 = 1.959963984540054
@@ -114,7 +116,7 @@ def fit(eng: Engine, model0: Model, slots: list[Slot]) -> Evaluation | None:
     cont = [s for s in slots if s.resolution == 0]
     disc = [s for s in slots if s.resolution > 0]
     profile: dict = {}
-    model = model0.copy()
+    model = searched(eng, model0)
 
     def cost(m: Model) -> float:
         out = eng.run(m, stop=eng.ntr)
@@ -215,6 +217,18 @@ def intervals(eng: Engine, ev: Evaluation) -> dict:
         inside = [g for g, c in prof.items() if neff * math.log(max(c, 1e-300) / max(cmin, 1e-300)) < CHI2_1_95]
         lo, hi = min(inside + [v]), max(inside + [v])
         out[s.key] = (lo - 0.5 * s.resolution, hi + 0.5 * s.resolution)
+    for name in ev.model.effects:  # a staircase's quantum: the interval of its search
+        if name in eng.searched_ci:
+            out[("eff", name, 0)] = eng.searched_ci[name]
+    return out
+
+
+def searched(eng: Engine, model: Model) -> Model:
+    """`model` with each staircase effect at the quantum its search found (held in every fit)."""
+    out = model.copy()
+    for name in out.effects:
+        if name in eng.searched:
+            out.effects[name] = np.array([eng.searched[name]])
     return out
 
 
@@ -226,6 +240,8 @@ def scan(eng: Engine, model: Model, e: Effect) -> Model:
     ``off + f (m0 - off)`` for f = 2, 4, 8, 16 (and 0.5) with the rest held, while the
     train cost falls, and the best value is the start of the fit.
     """
+    if e.evidence == "staircase":
+        return searched(eng, model)
     if e.size != 1 or e.resolution > 0:
         return model
     m0 = float(model.effects[e.name][0])

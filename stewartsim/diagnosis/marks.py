@@ -88,6 +88,8 @@ def _source_marks(path: Path, doc: dict, model: str, units: dict) -> list[dict]:
     tables = [tomllib.loads((path.parent / inc).read_text()) for inc in doc.get("model", {}).get("include", [])]
     tables.append(doc)
     sizes = {k: v for t in tables for k, v in t.get("sizes", {}).items()}
+    outputs = [(e["name"], int(sizes.get(e.get("size", 0), e.get("size", 0))))
+               for t in tables for e in t.get("variable", []) if e.get("causality") == "output"]
     out = []
     for t in tables:
         for entry in t.get("variable", []):
@@ -103,6 +105,9 @@ def _source_marks(path: Path, doc: dict, model: str, units: dict) -> list[dict]:
                             "resolution": float(m.get("resolution", 0.0)), "tier": int(m.get("tier", 1)),
                             "requires": list(m.get("requires", [])), "evidence": m.get("evidence", ""),
                             "shared": bool(m.get("shared", True)), "description": entry.get("description", "")})
+                if "signal" in m:  # a staircase: the outputs it rounds, every element of an array
+                    out[-1]["signals"] = [name.replace("{i}", str(i)) if size else name for name, size in outputs
+                                          if name == m["signal"] for i in (range(1, size + 1) if size else [0])]
     return out
 
 
@@ -146,7 +151,8 @@ def _instance_effects(instance: str, marks: Sequence[dict], count: dict[str, int
                 tier=int(first.get("tier", 1)), signature=str(words.get("signature", "")),
                 description=str(words.get("description", "")), display_unit=str(words.get("display_unit", "")),
                 display_scale=float(words.get("display_scale", 1.0)), template=None,
-                evidence=str(first.get("evidence", ""))))
+                evidence=str(first.get("evidence", "")),
+                signals=tuple(f"{instance}.{x}" for x in first.get("signals", ()))))
 
         if size == 0:
             out.append(effect(base, "", [], req))

@@ -171,6 +171,7 @@ def _simulator(ctx: DiagnosisContext, backend: str, extension):
             v = ctx.library.settings.get(key)
             if v and v not in outs:
                 outs.append(v)
+        outs += [s for e in ctx.library for s in e.signals if s not in outs]  # what a staircase rounds
         return FmuSimulator(ctx.system_dir, ctx.inputs, outs, time=ctx.time, parameters=ctx.initial)
     if extension is not None and backend in extension.backends:
         return extension.simulator(backend)

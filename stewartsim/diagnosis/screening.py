@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from stewartsim.diagnosis import selection
+from stewartsim.diagnosis import selection, staircase
 from stewartsim.diagnosis.engine import Model, Slot
 from stewartsim.diagnosis.result import Candidate
 
@@ -96,8 +96,19 @@ def screen(eng: Engine, ev: Evaluation) -> tuple[list[Candidate], dict]:
             continue
         m = ev.model.copy()
         m.effects[e.name] = np.full(e.size, e.off)
+        step = e.step
+        if e.evidence == "staircase":  # its column is taken at the quantum the search finds
+            found = staircase.search(eng, ev, e)
+            if found.why:
+                c.status = f"no staircase in the residual: {found.why}"
+                continue
+            eng.searched[e.name] = step = found.quantum
+            eng.searched_ci[e.name] = found.interval
+            eng.notes.append(f"{e.name}: the staircase search finds a quantum of {found.quantum:.6g} {e.unit}, "
+                             f"which removes {100 * found.explained:.3g} % of the train residual energy "
+                             f"(the loop's answer fitted with FIR R^2 = {found.r2:.4f})")
         for j in range(e.size):
-            jobs.append((m, Slot("eff", e.name, j, e.step, e.bounds[0], e.bounds[1], e.resolution), c))
+            jobs.append((m, Slot("eff", e.name, j, step, e.bounds[0], e.bounds[1], e.resolution), c))
     cols_all = sensitivities(eng, [(m, sl) for m, sl, _ in jobs], r0)
     cols, labels, used = [], [], []
     eng.start_moves = {}
@@ -146,6 +157,9 @@ def screen(eng: Engine, ev: Evaluation) -> tuple[list[Candidate], dict]:
             eng.start_moves[e.name] = {s_.key: float(g) for s_, g in zip(used, gamma)}
     if sum(p.shape[1] for p in perp.values()) > eng.cfg.sparse_above:  # many candidates: pick them together
         selection.select(eng, ev, cands, perp, r_perp, rss0)
+    for c in cands:  # a staircase starts (and stays) at its searched quantum, not at a linear estimate
+        if c.effect in eng.searched and c.status == "screened":
+            c.linear_estimate = (eng.searched[c.effect],)
     return cands, perp
 
 

@@ -129,19 +129,13 @@ _pairs = list(itertools.combinations(TANK_KINDS, 2))
 _order = rng_for("tank-pairs").permutation(len(_pairs))
 #: as many random pairs of kinds as there are kinds (a new draw for every master seed)
 TANK_PAIRS = [_pairs[k] for k in _order[:len(TANK_KINDS)]]
-#: kinds a closed-loop fit cannot name by magnitude (the xfail says why); still run, and counted
-NOT_IDENTIFIABLE = {
-    "quantisation": "the controller's quantisation step: the staircase it leaves in the command moves faster "
-                    "than the servo follows, so the record keeps only a noise-like residual whose fit cost has "
-                    "no slope towards the step (NOTES.md)"}
-
-
 def tank_case(hidden, seed, library):
     from stewartsim.diagnosis.simulator import FmuSimulator
     from stewartsim.studies.tank.synthetic import MULTI_AXIS, TANK_CHANNELS, tank_record
 
     rec = tank_record(hidden, duration=6.0, seed=seed, excitation=MULTI_AXIS, library=library)
     outputs = [c.variable for c in TANK_CHANNELS["outputs"]]
+    outputs += [s for e in library for s in e.signals if s not in outputs]  # what a staircase effect rounds
     sim = FmuSimulator(TANK, rec.input_values(), outputs, time=rec.time, reuse=True)
     d = diagnose(sim, rec.measured(), library, time=rec.time, inputs={"yaw": rec.input_values()["ik.pose.yaw"]},
                  workers=2)
@@ -214,21 +208,14 @@ def tank_marked_case(kinds, key, clean):
     return why, hidden
 
 
-def _marks(kinds):
-    bad = [k for k in kinds if k in NOT_IDENTIFIABLE]
-    return [pytest.mark.xfail(reason=NOT_IDENTIFIABLE[bad[0]], strict=False)] if bad else []
-
-
 def test_ci_subset_random_tank_marked_effect_alone_pair_and_clean(require_fmus, clean_command):
     """A random kind alone, a random pair and a clean record, the whole marked library offered."""
     require_fmus("InverseKinematics", "CouplingCompensator", "MotionController", "ActuatorServo", "ForwardKinematics")
     rng = rng_for("tank-ci")
-    ok = [k for k in TANK_KINDS if k not in NOT_IDENTIFIABLE]
-    single = (ok[int(rng.integers(len(ok)))],)
+    single = (TANK_KINDS[int(rng.integers(len(TANK_KINDS)))],)
     # two joint position errors (on different legs they can trade places: the sweep's known misses,
     # NOTES.md) run in the slow sweep only, so that CI does not fail on them one run in ten
-    pairs = [p for p in TANK_PAIRS if not set(p) & set(NOT_IDENTIFIABLE)
-             and not all(k.startswith(("base_joint_", "platform_joint_")) for k in p)]
+    pairs = [p for p in TANK_PAIRS if not all(k.startswith(("base_joint_", "platform_joint_")) for k in p)]
     pair = pairs[int(rng.integers(len(pairs)))]
     failures = []
     for kinds in (single, pair):
@@ -242,8 +229,7 @@ def test_ci_subset_random_tank_marked_effect_alone_pair_and_clean(require_fmus, 
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kinds", [pytest.param((k,), marks=_marks([k])) for k in TANK_KINDS]
-                         + [pytest.param(p, marks=_marks(p)) for p in TANK_PAIRS], ids="+".join)
+@pytest.mark.parametrize("kinds", [(k,) for k in TANK_KINDS] + TANK_PAIRS, ids="+".join)
 def test_sweep_tank_every_marked_effect_alone_and_random_pairs(kinds, require_fmus, clean_command):
     require_fmus("InverseKinematics", "CouplingCompensator", "MotionController", "ActuatorServo", "ForwardKinematics")
     why, hidden = tank_marked_case(kinds, kinds, clean_command)

@@ -77,6 +77,62 @@ def test_bad_marks_fail_the_build_naming_the_variable(tmp_path, mark, message):
     assert "play[{i}].width" in str(info.value)
 
 
+STAIRS = TOY.replace('[[variable]]\nfield = "lag"', '''[[variable]]
+field = "quantum"
+name = "pulses_per_metre"
+vr = 30
+type = "Float64"
+causality = "parameter"
+unit = "1/m"
+start = 0.0
+%s
+[[variable]]
+field = "cmd"
+name = "cmd[{i}].position"
+size = "N"
+vr = 40
+type = "Float64"
+causality = "output"
+unit = "m"
+
+[[variable]]
+field = "lag"''').replace("%s\n[[variable]]\nfield = \"quantum\"", "\n[[variable]]\nfield = \"quantum\"", 1)
+
+
+def stairs(tmp_path, mark):
+    folder = tmp_path / "Stairs"
+    folder.mkdir()
+    (folder / "variables.toml").write_text(STAIRS % mark)
+    return codegen.load_component(folder)
+
+
+def test_a_staircase_mark_lists_the_outputs_it_rounds(tmp_path):
+    mark = ('effect = { name = "quantisation", coefficient = "reciprocal", unit = "m", step = 1e-5, '
+            'bounds = [0.0, 0.001], evidence = "staircase", signal = "cmd[{i}].position" }')
+    (m,) = codegen.effect_marks(stairs(tmp_path, mark))["effects"]
+    assert m["signals"] == ["cmd[1].position", "cmd[2].position", "cmd[3].position"] and "signal" not in m
+
+
+@pytest.mark.parametrize("extra, message", [
+    ('evidence = "staircase"', "needs signal"),
+    ('evidence = "staircase", signal = "cmd[{i}].speed"', "names no output of Toy"),
+    ('evidence = "staircase", signal = "pulses_per_metre"', "names no output"),   # a parameter, not an output
+    ('signal = "cmd[{i}].position"', "for evidence = \"staircase\" only"),
+])
+def test_bad_staircase_marks_fail_the_build_naming_the_variable(tmp_path, extra, message):
+    mark = f'effect = {{ name = "q", coefficient = "reciprocal", unit = "m", step = 1e-5, bounds = [0.0, 0.001], {extra} }}'
+    with pytest.raises(ValueError, match=message) as info:
+        stairs(tmp_path, mark)
+    assert "pulses_per_metre" in str(info.value)
+
+
+def test_the_controller_quantisation_is_a_staircase_of_its_six_commands():
+    lib = library_for_system(SYSTEMS / "tank_measured")
+    e = lib["quantisation"]
+    assert e.evidence == "staircase"
+    assert e.signals == tuple(f"controller.command[{i}].position" for i in range(1, 7))
+
+
 def test_a_mark_in_a_shared_include_applies_to_the_models_it_names():
     fk = codegen.load_component(ROOT / "components" / "ForwardKinematics")
     ik = codegen.load_component(ROOT / "components" / "InverseKinematics")
