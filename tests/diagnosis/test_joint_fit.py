@@ -16,16 +16,9 @@ from stewartsim.diagnosis.effects import EffectLibrary, effect_from_spec
 from stewartsim.diagnosis.report import _apart_lines
 
 
-def toy(seed: int, shift: float, amplitude: float = 1.0):
-    rng = np.random.default_rng(seed)
-    n = 2000
-    t = np.arange(n) / n
-    u1 = np.sin(2 * np.pi * rng.uniform(2.5, 3.5) * t)
-    u2 = np.sin(2 * np.pi * rng.uniform(6.0, 8.0) * t + 1.0)
-    c = np.where(t < 0.7, -0.5, -0.5 + shift)
-    F = {"a": u1, "b": c * u1 + 0.3 * u2}
-    for j in range(12):
-        F[f"d{j}"] = np.sin(2 * np.pi * rng.uniform(9.0, 40.0) * t + rng.uniform(0.0, 6.0))
+
+def linear_toy(F: dict, n: int):
+    """``y = sum_k m.k F[k]``: a simulator of `n` samples and a library of one effect per column of `F`."""
 
     class Toy:
         outputs = ("m.y",)
@@ -43,8 +36,22 @@ def toy(seed: int, shift: float, amplitude: float = 1.0):
     Toy.n = n
     lib = EffectLibrary(tuple(effect_from_spec({"name": k, "parameters": {f"m.{k}": 1.0}, "step": 0.1,
                                                 "bounds": [-5.0, 5.0]}) for k in F))
+    return Toy(), lib
+
+def toy(seed: int, shift: float, amplitude: float = 1.0):
+    rng = np.random.default_rng(seed)
+    n = 2000
+    t = np.arange(n) / n
+    u1 = np.sin(2 * np.pi * rng.uniform(2.5, 3.5) * t)
+    u2 = np.sin(2 * np.pi * rng.uniform(6.0, 8.0) * t + 1.0)
+    c = np.where(t < 0.7, -0.5, -0.5 + shift)
+    F = {"a": u1, "b": c * u1 + 0.3 * u2}
+    for j in range(12):
+        F[f"d{j}"] = np.sin(2 * np.pi * rng.uniform(9.0, 40.0) * t + rng.uniform(0.0, 6.0))
+
+    sim, lib = linear_toy(F, n)
     y = amplitude * (F["a"] + F["b"]) + rng.normal(0.0, 1e-3, n)
-    return Toy(), {"m.y": y}, lib, t
+    return sim, {"m.y": y}, lib, t
 
 
 @pytest.mark.parametrize("seed", [0, 7])
