@@ -177,6 +177,9 @@ def diagnose(simulator: Simulator, measured: Mapping[str, np.ndarray], library: 
                                      screening=cands, tests=tests, equivalents=equivalents, extension=extension))
             current = _recheck(eng, current, c.effect, ci, steps, extension)
         current = _simplify(eng, current, steps, extension)
+        from stewartsim.diagnosis import refine as _refine  # imports this module: here, not at the top
+        current = _refine.refine(eng, current, steps, extension)  # backward elimination, look-alike swaps
+        current = _refit_grids(eng, current, steps, extension)
         left = acceptance.unexplained(eng, current)
         found = fit_terms(eng, current, [u.signal for u in left], terms)  # data-driven terms (terms.py)
         eng.set_phase("report")
@@ -657,6 +660,42 @@ def _simplify(eng: Engine, current: Evaluation, steps: list, extension) -> Evalu
     return current
 
 
+def _refit_grids(eng: Engine, current: Evaluation, steps: list, extension) -> Evaluation:
+    """The final model refitted with every whole-period grid searched together with the rest (a "refit" step).
+
+    A discrete effect (a delay in whole periods) is held while a later effect is fitted, so a
+    delay fitted first can keep a value that made up for the effect still missing (3 ms for a
+    4 ms delay beside Coulomb friction, which then comes out 20 % low). Kept when a grid value
+    moves and the train cost falls; the step says what moved.
+    """
+    lib = eng.lib
+    grids = [n for n in current.model.effects if lib[n].resolution > 0]
+    if not grids or len(current.model.effects) < 2:
+        return current
+    eng.set_phase("refit with the grids free")
+    slots = eng.cal_slots()
+    for name in current.model.effects:
+        slots += eng.effect_slots(name, fixed_discrete=False)
+    ev = fitting.fit(eng, current.model, slots)
+    if ev is None or not ev.train_cost < current.train_cost \
+            or all(np.array_equal(ev.model.effects[n], current.model.effects[n]) for n in grids):
+        return current
+    moves = "; ".join(f"{n} {_fmt_values(current.model.effects[n], lib[n])} -> {_fmt_values(ev.model.effects[n], lib[n])}"
+                      for n in ev.model.effects if not np.allclose(ev.model.effects[n], current.model.effects[n],
+                                                                  rtol=1e-6, atol=0.0))
+    step = step_result(eng, len(steps), "refit", ev, extension=extension)
+    step.title = "every effect refitted, the whole-period grids searched together"
+    step.reason = f"{moves} (train cost {current.train_cost:.4g} -> {ev.train_cost:.4g})"
+    steps.append(step)
+    eng.notes.append(f"final refit with the grids free: {moves}")
+    return ev
+
+
+def _fmt_values(values, effect: Effect) -> str:
+    """Magnitudes of `effect` in its display unit, for the words of the report."""
+    return ", ".join(f"{float(v) * effect.display_scale:.4g}" for v in values) + f" {effect.display_unit or effect.unit}"
+
+
 def step_result(eng: Engine, index: int, kind: str, ev: Evaluation, effect: Effect | None = None,
                 ci: dict | None = None, screening=(), tests: dict | None = None, equivalents=(),
                 extension: StudyExtension | None = None) -> StepResult:
@@ -666,7 +705,7 @@ def step_result(eng: Engine, index: int, kind: str, ev: Evaluation, effect: Effe
     ----------
     eng : Engine
     index : int
-    kind : {"nominal", "calibration", "effect", "removal"}
+    kind : {"nominal", "calibration", "effect", "removal", "refit"}
     ev : Evaluation
     effect : Effect, optional
         The effect this step added.

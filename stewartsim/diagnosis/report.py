@@ -188,6 +188,8 @@ def _step_cells(st) -> tuple[str, str]:
         return f"+ {st.title}", est
     if st.kind == "removal":
         return f"- {st.title}", st.reason
+    if st.kind == "refit":
+        return f"= {st.title}", st.reason
     est = ", ".join(f"{_short(k)} = {fmt(v)}" for k, v in st.calibration.items())
     return (st.title if st.kind == "calibration" else "nominal model"), est
 

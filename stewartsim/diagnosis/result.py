@@ -88,8 +88,9 @@ class StepResult:
     ----------
     index : int
     kind : str
-        "nominal", "calibration", "effect" (added) or "removal" (an earlier effect taken out
-        again because the later ones make it superfluous).
+        "nominal", "calibration", "effect" (added), "removal" (an earlier effect taken out
+        again because the later ones make it superfluous) or "refit" (the same effects
+        refitted, a whole-period grid searched together with the rest; `reason` says what moved).
     effect : str or None
     title : str
     labels : tuple of str
@@ -120,7 +121,7 @@ class StepResult:
         -> value, see :mod:`stewartsim.diagnosis.extension`); in :meth:`to_dict` each
         extension's figures sit under its name.
     reason : str
-        Why an effect was removed again.
+        Why an effect was removed again; what a refit moved.
     """
 
     index: int
