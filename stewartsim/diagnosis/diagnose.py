@@ -83,6 +83,7 @@ from stewartsim.diagnosis.extension import StudyExtension
 from stewartsim.diagnosis.result import Candidate, Diagnosis, StepResult
 from stewartsim.diagnosis.simulator import SimulationFailed, Simulator
 from stewartsim.diagnosis.terms import TermsConfig, fit_terms
+from stewartsim.report.markdown import fmt
 
 __all__ = ["diagnose", "step_result"]
 
@@ -673,10 +674,7 @@ def _refit_grids(eng: Engine, current: Evaluation, steps: list, extension) -> Ev
     if not grids or len(current.model.effects) < 2:
         return current
     eng.set_phase("refit with the grids free")
-    slots = eng.cal_slots()
-    for name in current.model.effects:
-        slots += eng.effect_slots(name, fixed_discrete=False)
-    ev = fitting.fit(eng, current.model, slots)
+    ev = fitting.fit(eng, current.model, eng.slots_of(current.model, free=grids[0]))  # a grid free: all are
     if ev is None or not ev.train_cost < current.train_cost \
             or all(np.array_equal(ev.model.effects[n], current.model.effects[n]) for n in grids):
         return current
@@ -693,7 +691,7 @@ def _refit_grids(eng: Engine, current: Evaluation, steps: list, extension) -> Ev
 
 def _fmt_values(values, effect: Effect) -> str:
     """Magnitudes of `effect` in its display unit, for the words of the report."""
-    return ", ".join(f"{float(v) * effect.display_scale:.4g}" for v in values) + f" {effect.display_unit or effect.unit}"
+    return ", ".join(fmt(v, scale=effect.display_scale) for v in values) + f" {effect.display_unit or effect.unit}"
 
 
 def step_result(eng: Engine, index: int, kind: str, ev: Evaluation, effect: Effect | None = None,

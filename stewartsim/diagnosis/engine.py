@@ -38,6 +38,7 @@ from stewartsim.errors import InputError, RunFailed
 
 if TYPE_CHECKING:
     from stewartsim.data.residuals import ResidualReport
+    from stewartsim.diagnosis.staircase import Staircase
 
 __all__ = ["Slot", "Model", "Evaluation", "Engine"]
 
@@ -293,8 +294,7 @@ class Engine:
         self.current_model: Model | None = None
         self.start_moves: dict[str, dict] = {}
         self.sparse_support: list[tuple[str, float]] = []   # the last sparse screening's picks (selection.select)
-        self.searched: dict[str, float] = {}   # staircase effect -> the quantum its search found (staircase.search)
-        self.searched_ci: dict[str, tuple[float, float]] = {}   # ... and its 95 % interval
+        self.searched: dict[str, Staircase] = {}   # staircase effect -> what its search found (staircase.search)
         self.cache: OrderedDict = OrderedDict()
         self.ahead: OrderedDict = OrderedDict()   # runs made ahead of being asked for, not counted yet (run_many)
         self.n_sims = 0

@@ -218,8 +218,8 @@ def intervals(eng: Engine, ev: Evaluation) -> dict:
         lo, hi = min(inside + [v]), max(inside + [v])
         out[s.key] = (lo - 0.5 * s.resolution, hi + 0.5 * s.resolution)
     for name in ev.model.effects:  # a staircase's quantum: the interval of its search
-        if name in eng.searched_ci:
-            out[("eff", name, 0)] = eng.searched_ci[name]
+        if name in eng.searched:
+            out[("eff", name, 0)] = eng.searched[name].interval
     return out
 
 
@@ -228,7 +228,7 @@ def searched(eng: Engine, model: Model) -> Model:
     out = model.copy()
     for name in out.effects:
         if name in eng.searched:
-            out.effects[name] = np.array([eng.searched[name]])
+            out.effects[name] = np.array([eng.searched[name].quantum])
     return out
 
 

@@ -102,8 +102,7 @@ def screen(eng: Engine, ev: Evaluation) -> tuple[list[Candidate], dict]:
             if found.why:
                 c.status = f"no staircase in the residual: {found.why}"
                 continue
-            eng.searched[e.name] = step = found.quantum
-            eng.searched_ci[e.name] = found.interval
+            eng.searched[e.name], step = found, found.quantum
             eng.notes.append(f"{e.name}: the staircase search finds a quantum of {found.quantum:.6g} {e.unit}, "
                              f"which removes {100 * found.explained:.3g} % of the train residual energy "
                              f"(the loop's answer fitted with FIR R^2 = {found.r2:.4f})")
@@ -159,7 +158,7 @@ def screen(eng: Engine, ev: Evaluation) -> tuple[list[Candidate], dict]:
         selection.select(eng, ev, cands, perp, r_perp, rss0)
     for c in cands:  # a staircase starts (and stays) at its searched quantum, not at a linear estimate
         if c.effect in eng.searched and c.status == "screened":
-            c.linear_estimate = (eng.searched[c.effect],)
+            c.linear_estimate = (eng.searched[c.effect].quantum,)
     return cands, perp
 
 

@@ -224,6 +224,7 @@ def _refine(loop: _Loop, X: np.ndarray, R: np.ndarray, qs: np.ndarray, iteration
         best = min(grid, key=lambda q: tried[float(q)])
         step = float(grid[1] - grid[0])
         grid = best + step * np.linspace(-2.0, 2.0, ZOOM)
+    target = R + loop.apply(list(X))   # R + H x: the residual is target - q H n
     best = (math.nan, math.inf, math.inf)
     for start in sorted(tried, key=tried.get)[:2]:
         q, counts = start, None
@@ -234,7 +235,7 @@ def _refine(loop: _Loop, X: np.ndarray, R: np.ndarray, qs: np.ndarray, iteration
             counts = now
             Hn = loop.apply(list(counts))
             den = float(np.sum(Hn * Hn))
-            q = float(np.sum(Hn * (R + loop.apply(list(X))))) / den
+            q = float(np.sum(Hn * target)) / den
         left = float(np.sum((R - loop.apply(list(q * counts - X))) ** 2))
         if left < best[2]:
             best = (q, math.sqrt(left / max(R.size - 1, 1) / den), left)
